@@ -1,0 +1,245 @@
+//! Checkpoints as safetensors files: named parameter tensors plus a JSON metadata header
+//! (architecture, normalizers, config, version), so Python tools can open them too.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::TensorView;
+use safetensors::SafeTensors;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::nn::Params;
+use crate::tensor::{Shape, Tensor};
+use crate::Float;
+
+/// What can go wrong reading or writing a checkpoint; every message names the file and, where
+/// it applies, the tensor or metadata key.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("checkpoint {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("checkpoint {path}: not a readable safetensors file ({message})")]
+    Format { path: PathBuf, message: String },
+    #[error("checkpoint {path}: tensor `{name}` is missing")]
+    Missing { path: PathBuf, name: String },
+    #[error(
+        "checkpoint {path}: tensor `{name}` has shape {found:?}, the model needs {expected:?}"
+    )]
+    Shape {
+        path: PathBuf,
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    #[error("checkpoint {path}: tensor `{name}` is {found}, expected {expected}")]
+    Dtype {
+        path: PathBuf,
+        name: String,
+        expected: String,
+        found: String,
+    },
+    #[error("checkpoint {path}: tensor `{name}` is not part of this model")]
+    Unexpected { path: PathBuf, name: String },
+    #[error("checkpoint {path}: metadata `{key}`: {message}")]
+    Metadata {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+}
+
+/// Named tensors and JSON metadata values.
+#[derive(Clone, Debug)]
+pub struct Checkpoint<T: Float> {
+    pub tensors: Vec<(String, Tensor<T>)>,
+    pub metadata: BTreeMap<String, serde_json::Value>,
+    /// Where it was loaded from (for error messages); empty for a new one.
+    pub path: PathBuf,
+}
+
+impl<T: Float> Checkpoint<T> {
+    /// A checkpoint of `params`, stamped with the format and the crate version.
+    pub fn new(params: &Params<T>) -> Self {
+        let tensors = params.names.iter().cloned().zip(params.values()).collect();
+        let mut metadata = BTreeMap::new();
+        metadata.insert("format".into(), "limber".into());
+        metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+        Self {
+            tensors,
+            metadata,
+            path: PathBuf::new(),
+        }
+    }
+
+    /// Adds a metadata entry (architecture, normalizer, config, ...).
+    pub fn with_meta(mut self, key: &str, value: &impl Serialize) -> Self {
+        self.metadata.insert(
+            key.into(),
+            serde_json::to_value(value).expect("metadata serializes to JSON"),
+        );
+        self
+    }
+
+    /// Adds further named tensors (optimizer state, normalizer statistics, ...).
+    pub fn with_tensors(mut self, tensors: impl IntoIterator<Item = (String, Tensor<T>)>) -> Self {
+        self.tensors.extend(tensors);
+        self
+    }
+
+    /// A metadata entry, parsed.
+    pub fn meta<V: DeserializeOwned>(&self, key: &str) -> Result<V, CheckpointError> {
+        let value = self
+            .metadata
+            .get(key)
+            .ok_or_else(|| self.meta_error(key, "missing".into()))?;
+        serde_json::from_value(value.clone()).map_err(|e| self.meta_error(key, e.to_string()))
+    }
+
+    fn meta_error(&self, key: &str, message: String) -> CheckpointError {
+        CheckpointError::Metadata {
+            path: self.path.clone(),
+            key: key.into(),
+            message,
+        }
+    }
+
+    pub fn tensor(&self, name: &str) -> Option<&Tensor<T>> {
+        self.tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t)
+    }
+
+    /// The parameters a model with these names and shapes needs, in its order. Any missing,
+    /// misshapen or extra tensor under `prefix` is an error that names it.
+    pub fn params(
+        &self,
+        expected: &[(String, Shape)],
+        prefix: &str,
+    ) -> Result<Params<T>, CheckpointError> {
+        let path = || self.path.clone();
+        if let Some((name, _)) = self.tensors.iter().find(|(n, _)| {
+            n.starts_with(prefix) && !expected.iter().any(|(e, _)| *e == n[prefix.len()..])
+        }) {
+            return Err(CheckpointError::Unexpected {
+                path: path(),
+                name: name.clone(),
+            });
+        }
+        let mut named = Vec::with_capacity(expected.len());
+        for (name, shape) in expected {
+            let full = format!("{prefix}{name}");
+            let t = self.tensor(&full).ok_or_else(|| CheckpointError::Missing {
+                path: path(),
+                name: full.clone(),
+            })?;
+            if t.shape() != *shape {
+                return Err(CheckpointError::Shape {
+                    path: path(),
+                    name: full,
+                    expected: vec![shape.0, shape.1],
+                    found: vec![t.rows(), t.cols()],
+                });
+            }
+            named.push((name.clone(), t.clone()));
+        }
+        Ok(Params::new(named))
+    }
+
+    /// Writes atomically: a temporary file in the same folder, then a rename, so a killed run
+    /// never leaves a half-written checkpoint behind.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), CheckpointError> {
+        let path = path.as_ref();
+        let io = |source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let bytes: Vec<(String, Vec<u8>, Shape)> = self
+            .tensors
+            .iter()
+            .map(|(name, t)| {
+                let mut b = Vec::with_capacity(t.len() * std::mem::size_of::<T>());
+                t.data().iter().for_each(|x| x.extend_le_bytes(&mut b));
+                (name.clone(), b, t.shape())
+            })
+            .collect();
+        let views = bytes.iter().map(|(name, b, (r, c))| {
+            (
+                name.as_str(),
+                TensorView::new(T::DTYPE, vec![*r, *c], b).expect("sizes match by construction"),
+            )
+        });
+        let metadata: HashMap<String, String> = self
+            .metadata
+            .iter()
+            .map(|(k, v)| (k.clone(), v.to_string()))
+            .collect();
+        let data =
+            safetensors::serialize(views, Some(metadata)).map_err(|e| CheckpointError::Format {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
+        let tmp = path.with_extension("safetensors.tmp");
+        std::fs::write(&tmp, data).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, CheckpointError> {
+        let path = path.as_ref().to_path_buf();
+        let data = std::fs::read(&path).map_err(|source| CheckpointError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let format = |e: safetensors::SafeTensorError| CheckpointError::Format {
+            path: path.clone(),
+            message: e.to_string(),
+        };
+        let (_, header) = SafeTensors::read_metadata(&data).map_err(format)?;
+        let st = SafeTensors::deserialize(&data).map_err(format)?;
+        let mut metadata = BTreeMap::new();
+        for (k, v) in header.metadata().iter().flatten() {
+            let value =
+                serde_json::from_str(v).unwrap_or_else(|_| serde_json::Value::String(v.clone()));
+            metadata.insert(k.clone(), value);
+        }
+        let mut tensors = Vec::new();
+        let mut names: Vec<String> = st.names().into_iter().map(String::from).collect();
+        names.sort();
+        for name in names {
+            let view = st.tensor(&name).map_err(format)?;
+            if view.dtype() != T::DTYPE {
+                return Err(CheckpointError::Dtype {
+                    path: path.clone(),
+                    name,
+                    expected: format!("{:?}", T::DTYPE),
+                    found: format!("{:?}", view.dtype()),
+                });
+            }
+            let shape = match *view.shape() {
+                [n] => (1, n),
+                [r, c] => (r, c),
+                ref other => {
+                    return Err(CheckpointError::Shape {
+                        path: path.clone(),
+                        name,
+                        expected: vec![0, 0],
+                        found: other.to_vec(),
+                    })
+                }
+            };
+            let size = std::mem::size_of::<T>();
+            let values = view
+                .data()
+                .chunks_exact(size)
+                .map(T::from_le_bytes)
+                .collect();
+            tensors.push((name, Tensor::from_vec(values, shape)));
+        }
+        Ok(Self {
+            tensors,
+            metadata,
+            path,
+        })
+    }
+}

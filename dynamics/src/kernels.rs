@@ -1,0 +1,106 @@
+//! The one place that multiplies matrices: every GEMM in Limber goes through [`gemm`].
+//!
+//! faer was chosen by measurement on the 2-core target (README, "Choosing the GEMM"): it matched
+//! or beat `matrixmultiply` and `gemm` at every MLP shape single-threaded, and it is the only one
+//! of the three that allocates nothing per call. Callers parallelize over row chunks themselves,
+//! so the kernel always runs sequentially (no nested thread pools).
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use crate::Float;
+
+/// `c = a' · b'` (or `c += a' · b'` with `accumulate`) on row-major buffers, where
+/// `a' = aᵀ` if `ta`, else `a` (likewise `b'`). `a'` is `m × k`, `b'` is `k × n`, `c` is `m × n`.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm<T: Float>(
+    c: &mut [T],
+    a: &[T],
+    b: &[T],
+    (m, k, n): (usize, usize, usize),
+    ta: bool,
+    tb: bool,
+    accumulate: bool,
+) {
+    debug_assert_eq!(c.len(), m * n);
+    debug_assert_eq!(a.len(), m * k);
+    debug_assert_eq!(b.len(), k * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            c.fill(T::zero());
+        }
+        return;
+    }
+    T::gemm(c, a, b, (m, k, n), ta, tb, accumulate);
+}
+
+/// The per-type GEMM entry point; implemented for `f32` and `f64`.
+pub trait Gemm: Sized {
+    #[allow(clippy::too_many_arguments)]
+    fn gemm(
+        c: &mut [Self],
+        a: &[Self],
+        b: &[Self],
+        mkn: (usize, usize, usize),
+        ta: bool,
+        tb: bool,
+        accumulate: bool,
+    );
+}
+
+macro_rules! impl_gemm {
+    ($t:ty) => {
+        impl Gemm for $t {
+            fn gemm(
+                c: &mut [$t],
+                a: &[$t],
+                b: &[$t],
+                (m, k, n): (usize, usize, usize),
+                ta: bool,
+                tb: bool,
+                accumulate: bool,
+            ) {
+                let a = if ta {
+                    MatRef::from_row_major_slice(a, k, m).transpose()
+                } else {
+                    MatRef::from_row_major_slice(a, m, k)
+                };
+                let b = if tb {
+                    MatRef::from_row_major_slice(b, n, k).transpose()
+                } else {
+                    MatRef::from_row_major_slice(b, k, n)
+                };
+                let c = MatMut::from_row_major_slice_mut(c, m, n);
+                let accum = if accumulate {
+                    Accum::Add
+                } else {
+                    Accum::Replace
+                };
+                matmul(c, accum, a, b, 1.0, Par::Seq);
+            }
+        }
+    };
+}
+impl_gemm!(f32);
+impl_gemm!(f64);
+
+/// Adds the bias row to every row of `y` (`rows × bias.len()`) and applies ReLU if asked:
+/// the fused epilogue of a linear layer on the inference path.
+pub fn bias_act<T: Float>(y: &mut [T], bias: &[T], relu: bool) {
+    let n = bias.len();
+    for row in y.chunks_exact_mut(n) {
+        if relu {
+            for (v, &b) in row.iter_mut().zip(bias) {
+                let s = *v + b;
+                *v = if s > T::zero() { s } else { T::zero() };
+            }
+        } else {
+            for (v, &b) in row.iter_mut().zip(bias) {
+                *v = *v + b;
+            }
+        }
+    }
+}

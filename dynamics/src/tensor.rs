@@ -1,0 +1,336 @@
+//! Dense row-major 2-D tensors: the values that flow through the tape.
+//!
+//! Storage is shared (`Arc`), so cloning a tensor or saving it for a backward rule is free.
+//! Scalars are `1 × 1`; a row vector (`1 × n`) or column vector (`m × 1`) broadcasts against
+//! an `m × n` operand in element-wise ops.
+
+use std::fmt;
+use std::sync::Arc;
+
+use crate::kernels;
+use crate::Float;
+
+/// Rows and columns.
+pub type Shape = (usize, usize);
+
+/// Which dimension an operation works along.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Axis {
+    Rows = 0,
+    Cols = 1,
+}
+
+/// A dense row-major matrix with shared, immutable storage.
+#[derive(Clone, PartialEq)]
+pub struct Tensor<T> {
+    rows: usize,
+    cols: usize,
+    data: Arc<Vec<T>>,
+}
+
+impl<T: Float> Tensor<T> {
+    /// A tensor from row-major data. Panics if the length does not match the shape.
+    pub fn from_vec(data: Vec<T>, (rows, cols): Shape) -> Self {
+        assert_eq!(
+            data.len(),
+            rows * cols,
+            "Tensor::from_vec: {} values for shape {rows}×{cols}",
+            data.len()
+        );
+        Self {
+            rows,
+            cols,
+            data: Arc::new(data),
+        }
+    }
+
+    pub fn full(shape: Shape, value: T) -> Self {
+        Self::from_vec(vec![value; shape.0 * shape.1], shape)
+    }
+
+    pub fn zeros(shape: Shape) -> Self {
+        Self::full(shape, T::zero())
+    }
+
+    pub fn ones(shape: Shape) -> Self {
+        Self::full(shape, T::one())
+    }
+
+    pub fn scalar(value: T) -> Self {
+        Self::full((1, 1), value)
+    }
+
+    /// A tensor whose element (r, c) is `f(r, c)`.
+    pub fn from_fn(shape: Shape, mut f: impl FnMut(usize, usize) -> T) -> Self {
+        let mut data = Vec::with_capacity(shape.0 * shape.1);
+        for r in 0..shape.0 {
+            for c in 0..shape.1 {
+                data.push(f(r, c));
+            }
+        }
+        Self::from_vec(data, shape)
+    }
+
+    pub fn shape(&self) -> Shape {
+        (self.rows, self.cols)
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    pub fn data(&self) -> &[T] {
+        &self.data
+    }
+
+    pub fn to_vec(&self) -> Vec<T> {
+        self.data.to_vec()
+    }
+
+    /// The data, copied only if the storage is shared.
+    pub fn into_vec(self) -> Vec<T> {
+        Arc::try_unwrap(self.data).unwrap_or_else(|shared| shared.to_vec())
+    }
+
+    pub fn get(&self, r: usize, c: usize) -> T {
+        self.data[r * self.cols + c]
+    }
+
+    /// The single value of a `1 × 1` tensor.
+    pub fn item(&self) -> T {
+        assert_eq!(
+            self.shape(),
+            (1, 1),
+            "Tensor::item on a {}×{} tensor",
+            self.rows,
+            self.cols
+        );
+        self.data[0]
+    }
+
+    /// The same data in another precision.
+    pub fn cast<U: Float>(&self) -> Tensor<U> {
+        Tensor::from_vec(
+            self.data.iter().map(|&x| U::c(x.f64())).collect(),
+            self.shape(),
+        )
+    }
+
+    pub fn map(&self, f: impl Fn(T) -> T) -> Self {
+        Self::from_vec(self.data.iter().map(|&x| f(x)).collect(), self.shape())
+    }
+
+    /// Element-wise `f(a, b)` with row/column/scalar broadcasting.
+    pub fn zip(&self, other: &Self, f: impl Fn(T, T) -> T) -> Self {
+        if self.shape() == other.shape() {
+            let data = self
+                .data
+                .iter()
+                .zip(other.data.iter())
+                .map(|(&a, &b)| f(a, b))
+                .collect();
+            return Self::from_vec(data, self.shape());
+        }
+        let shape = broadcast_shape(self.shape(), other.shape());
+        let (ar, ac) = strides(self.shape());
+        let (br, bc) = strides(other.shape());
+        let mut data = Vec::with_capacity(shape.0 * shape.1);
+        for r in 0..shape.0 {
+            for c in 0..shape.1 {
+                data.push(f(self.data[r * ar + c * ac], other.data[r * br + c * bc]));
+            }
+        }
+        Self::from_vec(data, shape)
+    }
+
+    /// `a' · b'` with optional transposes of either operand.
+    pub fn matmul(&self, other: &Self, ta: bool, tb: bool) -> Self {
+        let (m, k) = if ta {
+            (self.cols, self.rows)
+        } else {
+            self.shape()
+        };
+        let (k2, n) = if tb {
+            (other.cols, other.rows)
+        } else {
+            other.shape()
+        };
+        assert_eq!(
+            k,
+            k2,
+            "matmul: inner dimensions differ ({}×{}{} · {}×{}{})",
+            self.rows,
+            self.cols,
+            if ta { "ᵀ" } else { "" },
+            other.rows,
+            other.cols,
+            if tb { "ᵀ" } else { "" }
+        );
+        let mut out = vec![T::zero(); m * n];
+        kernels::gemm(&mut out, &self.data, &other.data, (m, k, n), ta, tb, false);
+        Self::from_vec(out, (m, n))
+    }
+
+    pub fn transpose(&self) -> Self {
+        Self::from_fn((self.cols, self.rows), |r, c| self.get(c, r))
+    }
+
+    /// Sums over the broadcast dimensions so that the result has `shape`
+    /// (`1 × 1`, `1 × n`, `m × 1` or the tensor's own shape).
+    pub fn sum_to(&self, shape: Shape) -> Self {
+        if shape == self.shape() {
+            return self.clone();
+        }
+        assert!(
+            (shape.0 == self.rows || shape.0 == 1) && (shape.1 == self.cols || shape.1 == 1),
+            "sum_to: cannot reduce {}×{} to {}×{}",
+            self.rows,
+            self.cols,
+            shape.0,
+            shape.1
+        );
+        let (sr, sc) = strides(shape);
+        let mut out = vec![T::zero(); shape.0 * shape.1];
+        for r in 0..self.rows {
+            for c in 0..self.cols {
+                let o = &mut out[r * sr + c * sc];
+                *o = *o + self.data[r * self.cols + c];
+            }
+        }
+        Self::from_vec(out, shape)
+    }
+
+    /// Repeats a `1 × 1`, `1 × n` or `m × 1` tensor to `shape`.
+    pub fn broadcast_to(&self, shape: Shape) -> Self {
+        if shape == self.shape() {
+            return self.clone();
+        }
+        assert_eq!(
+            broadcast_shape(self.shape(), shape),
+            shape,
+            "broadcast_to: cannot broadcast {}×{} to {}×{}",
+            self.rows,
+            self.cols,
+            shape.0,
+            shape.1
+        );
+        let (sr, sc) = strides(self.shape());
+        Self::from_fn(shape, |r, c| self.data[r * sr + c * sc])
+    }
+
+    /// Rows or columns `start..end`.
+    pub fn slice(&self, axis: Axis, start: usize, end: usize) -> Self {
+        let dim = match axis {
+            Axis::Rows => self.rows,
+            Axis::Cols => self.cols,
+        };
+        assert!(
+            start <= end && end <= dim,
+            "slice {start}..{end} out of range for {axis:?} of size {dim}"
+        );
+        match axis {
+            Axis::Rows => Self::from_vec(
+                self.data[start * self.cols..end * self.cols].to_vec(),
+                (end - start, self.cols),
+            ),
+            Axis::Cols => Self::from_fn((self.rows, end - start), |r, c| self.get(r, start + c)),
+        }
+    }
+
+    /// Joins tensors along `axis`; the other dimension must agree.
+    pub fn concat(parts: &[&Self], axis: Axis) -> Self {
+        assert!(!parts.is_empty(), "concat of no tensors");
+        match axis {
+            Axis::Rows => {
+                let cols = parts[0].cols;
+                let mut data = Vec::new();
+                for p in parts {
+                    assert_eq!(
+                        p.cols, cols,
+                        "concat along rows: {} vs {} columns",
+                        p.cols, cols
+                    );
+                    data.extend_from_slice(&p.data);
+                }
+                Self::from_vec(data, (parts.iter().map(|p| p.rows).sum(), cols))
+            }
+            Axis::Cols => {
+                let rows = parts[0].rows;
+                let cols: usize = parts.iter().map(|p| p.cols).sum();
+                let mut data = Vec::with_capacity(rows * cols);
+                for r in 0..rows {
+                    for p in parts {
+                        assert_eq!(
+                            p.rows, rows,
+                            "concat along columns: {} vs {} rows",
+                            p.rows, rows
+                        );
+                        data.extend_from_slice(&p.data[r * p.cols..(r + 1) * p.cols]);
+                    }
+                }
+                Self::from_vec(data, (rows, cols))
+            }
+        }
+    }
+
+    pub fn sum(&self) -> T {
+        self.data.iter().copied().fold(T::zero(), |a, b| a + b)
+    }
+
+    /// Largest absolute value (0 for an empty tensor).
+    pub fn max_abs(&self) -> T {
+        self.data.iter().fold(T::zero(), |m, &x| m.max(x.abs()))
+    }
+
+    pub fn all_finite(&self) -> bool {
+        self.data.iter().all(|x| x.is_finite())
+    }
+}
+
+impl<T: Float> fmt::Debug for Tensor<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Tensor {}×{} ", self.rows, self.cols)?;
+        let shown: Vec<_> = self.data.iter().take(8).collect();
+        write!(f, "{shown:?}{}", if self.len() > 8 { " …" } else { "" })
+    }
+}
+
+/// The shape two broadcastable shapes combine to. Panics naming both if they do not.
+pub fn broadcast_shape(a: Shape, b: Shape) -> Shape {
+    let dim = |x: usize, y: usize| {
+        if x == y || y == 1 {
+            Some(x)
+        } else if x == 1 {
+            Some(y)
+        } else {
+            None
+        }
+    };
+    match (dim(a.0, b.0), dim(a.1, b.1)) {
+        (Some(r), Some(c)) => (r, c),
+        _ => panic!(
+            "shapes {}×{} and {}×{} do not broadcast",
+            a.0, a.1, b.0, b.1
+        ),
+    }
+}
+
+/// Row and column strides of a row-major tensor of `shape`, 0 along a size-1 (broadcast) dimension.
+fn strides((rows, cols): Shape) -> (usize, usize) {
+    (
+        if rows == 1 { 0 } else { cols },
+        if cols == 1 { 0 } else { 1 },
+    )
+}

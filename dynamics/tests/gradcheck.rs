@@ -1,0 +1,379 @@
+//! Every op: gradient vs central differences in f64, and gradient-of-gradient (Hessian-vector
+//! product) vs central differences of gradients.
+
+use dynamics::{grad, Axis, Tensor, Var};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+type F = Box<dyn Fn(&[Var<f64>]) -> Var<f64>>;
+
+/// Values in ±[lo, hi] with a random sign, away from kinks at 0 (ReLU, abs).
+fn away_from_zero(rng: &mut StdRng, shape: (usize, usize), lo: f64, hi: f64) -> Tensor<f64> {
+    Tensor::from_fn(shape, |_, _| {
+        rng.random_range(lo..hi) * if rng.random_bool(0.5) { 1.0 } else { -1.0 }
+    })
+}
+
+fn positive(rng: &mut StdRng, shape: (usize, usize)) -> Tensor<f64> {
+    Tensor::from_fn(shape, |_, _| rng.random_range(0.5..2.0))
+}
+
+fn perturbed(xs: &[Tensor<f64>], i: usize, j: usize, h: f64) -> Vec<Tensor<f64>> {
+    let mut out = xs.to_vec();
+    let mut v = out[i].to_vec();
+    v[j] += h;
+    out[i] = Tensor::from_vec(v, xs[i].shape());
+    out
+}
+
+fn close(analytic: f64, numeric: f64, rtol: f64) -> bool {
+    (analytic - numeric).abs() <= rtol * analytic.abs().max(numeric.abs()).max(1.0)
+}
+
+/// L(x) = Σ f(x) ⊙ R for a fixed random R, so that every output element is weighted.
+fn scalar_loss(f: &F, xs: &[Var<f64>], r: &Tensor<f64>) -> Var<f64> {
+    f(xs).mul(&Var::constant(r.clone())).sum()
+}
+
+fn check(name: &str, f: F, inputs: Vec<Tensor<f64>>, rng: &mut StdRng) {
+    let out_shape = f(&inputs
+        .iter()
+        .cloned()
+        .map(Var::constant)
+        .collect::<Vec<_>>())
+    .shape();
+    let r = Tensor::from_fn(out_shape, |_, _| rng.random_range(-1.0..1.0));
+    let loss = |xs: &[Tensor<f64>]| {
+        scalar_loss(
+            &f,
+            &xs.iter().cloned().map(Var::constant).collect::<Vec<_>>(),
+            &r,
+        )
+        .item()
+    };
+    let gradient = |xs: &[Tensor<f64>], create_graph: bool| {
+        let vars: Vec<_> = xs.iter().cloned().map(Var::param).collect();
+        let g = grad(&scalar_loss(&f, &vars, &r), &vars, create_graph);
+        (vars, g)
+    };
+
+    // First order.
+    let (_, g) = gradient(&inputs, false);
+    let h = 1e-6;
+    for (i, x) in inputs.iter().enumerate() {
+        assert_eq!(
+            g[i].shape(),
+            x.shape(),
+            "{name}: gradient {i} has the wrong shape"
+        );
+        for j in 0..x.len() {
+            let numeric = (loss(&perturbed(&inputs, i, j, h))
+                - loss(&perturbed(&inputs, i, j, -h)))
+                / (2.0 * h);
+            let analytic = g[i].value().data()[j];
+            assert!(
+                close(analytic, numeric, 1e-6),
+                "{name}: ∂L/∂x{i}[{j}] analytic {analytic} vs numeric {numeric}"
+            );
+        }
+    }
+
+    // Second order: H·v by backward-over-backward vs central differences of the gradient along v.
+    let v: Vec<Tensor<f64>> = inputs
+        .iter()
+        .map(|x| Tensor::from_fn(x.shape(), |_, _| rng.random_range(-1.0..1.0)))
+        .collect();
+    let (vars, g) = gradient(&inputs, true);
+    let gv = g
+        .iter()
+        .zip(&v)
+        .map(|(g, v)| g.mul(&Var::constant(v.clone())).sum())
+        .reduce(|a, b| a.add(&b))
+        .unwrap();
+    let hv = grad(&gv, &vars, false);
+    let shifted = |s: f64| {
+        let xs: Vec<_> = inputs
+            .iter()
+            .zip(&v)
+            .map(|(x, v)| x.zip(v, |x, v| x + s * v))
+            .collect();
+        gradient(&xs, false).1
+    };
+    let h = 1e-5;
+    let (gp, gm) = (shifted(h), shifted(-h));
+    for i in 0..inputs.len() {
+        for j in 0..inputs[i].len() {
+            let numeric = (gp[i].value().data()[j] - gm[i].value().data()[j]) / (2.0 * h);
+            let analytic = hv[i].value().data()[j];
+            assert!(
+                close(analytic, numeric, 1e-6),
+                "{name}: (Hv)x{i}[{j}] analytic {analytic} vs numeric {numeric}"
+            );
+        }
+    }
+}
+
+#[test]
+fn every_op_matches_finite_differences_to_second_order() {
+    let rng = &mut StdRng::seed_from_u64(7);
+    let a = |rng: &mut StdRng, s| away_from_zero(rng, s, 0.2, 1.5);
+    let cases: Vec<(&str, F, Vec<Tensor<f64>>)> = vec![
+        (
+            "add",
+            Box::new(|x| x[0].add(&x[1])),
+            vec![a(rng, (3, 4)), a(rng, (3, 4))],
+        ),
+        (
+            "add row broadcast",
+            Box::new(|x| x[0].add(&x[1]).square()),
+            vec![a(rng, (3, 4)), a(rng, (1, 4))],
+        ),
+        (
+            "add column broadcast",
+            Box::new(|x| x[1].add(&x[0]).square()),
+            vec![a(rng, (3, 4)), a(rng, (3, 1))],
+        ),
+        (
+            "sub scalar broadcast",
+            Box::new(|x| x[0].sub(&x[1]).square()),
+            vec![a(rng, (3, 4)), a(rng, (1, 1))],
+        ),
+        (
+            "mul",
+            Box::new(|x| x[0].mul(&x[1])),
+            vec![a(rng, (3, 4)), a(rng, (3, 4))],
+        ),
+        (
+            "mul row broadcast",
+            Box::new(|x| x[0].mul(&x[1])),
+            vec![a(rng, (3, 4)), a(rng, (1, 4))],
+        ),
+        (
+            "div",
+            Box::new(|x| x[0].div(&x[1])),
+            vec![a(rng, (3, 4)), positive(rng, (3, 4))],
+        ),
+        (
+            "div column broadcast",
+            Box::new(|x| x[0].div(&x[1])),
+            vec![a(rng, (3, 4)), positive(rng, (3, 1))],
+        ),
+        (
+            "neg",
+            Box::new(|x| x[0].neg().square()),
+            vec![a(rng, (2, 3))],
+        ),
+        (
+            "add_scalar",
+            Box::new(|x| x[0].add_scalar(0.7).square()),
+            vec![a(rng, (2, 3))],
+        ),
+        (
+            "mul_scalar",
+            Box::new(|x| x[0].mul_scalar(-1.3).square()),
+            vec![a(rng, (2, 3))],
+        ),
+        (
+            "powf",
+            Box::new(|x| x[0].powf(2.5)),
+            vec![positive(rng, (2, 3))],
+        ),
+        (
+            "matmul",
+            Box::new(|x| x[0].matmul(&x[1])),
+            vec![a(rng, (3, 4)), a(rng, (4, 2))],
+        ),
+        (
+            "matmul aᵀb",
+            Box::new(|x| x[0].matmul_t(&x[1], true, false)),
+            vec![a(rng, (4, 3)), a(rng, (4, 2))],
+        ),
+        (
+            "matmul abᵀ",
+            Box::new(|x| x[0].matmul_t(&x[1], false, true)),
+            vec![a(rng, (3, 4)), a(rng, (2, 4))],
+        ),
+        (
+            "matmul aᵀbᵀ",
+            Box::new(|x| x[0].matmul_t(&x[1], true, true)),
+            vec![a(rng, (4, 3)), a(rng, (2, 4))],
+        ),
+        (
+            "matmul of a square",
+            Box::new(|x| x[0].matmul(&x[0])),
+            vec![a(rng, (3, 3))],
+        ),
+        (
+            "transpose",
+            Box::new(|x| x[0].t().matmul(&x[0])),
+            vec![a(rng, (3, 2))],
+        ),
+        ("exp", Box::new(|x| x[0].exp()), vec![a(rng, (2, 3))]),
+        ("log", Box::new(|x| x[0].log()), vec![positive(rng, (2, 3))]),
+        (
+            "sqrt",
+            Box::new(|x| x[0].sqrt()),
+            vec![positive(rng, (2, 3))],
+        ),
+        ("square", Box::new(|x| x[0].square()), vec![a(rng, (2, 3))]),
+        (
+            "relu",
+            Box::new(|x| x[0].relu().mul(&x[0])),
+            vec![a(rng, (3, 4))],
+        ),
+        ("tanh", Box::new(|x| x[0].tanh()), vec![a(rng, (3, 4))]),
+        (
+            "sigmoid",
+            Box::new(|x| x[0].sigmoid()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "abs",
+            Box::new(|x| x[0].abs().mul(&x[0])),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "clip",
+            Box::new(|x| x[0].clip(-0.9, 0.9).square()),
+            vec![away_from_zero(rng, (3, 4), 0.2, 0.8)],
+        ),
+        (
+            "clip outside",
+            Box::new(|x| x[0].clip(-0.1, 0.1).mul(&x[0])),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "sum",
+            Box::new(|x| x[0].sum().square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "mean",
+            Box::new(|x| x[0].mean().square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "sum over rows",
+            Box::new(|x| x[0].sum_axis(Axis::Rows).square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "mean over columns",
+            Box::new(|x| x[0].mean_axis(Axis::Cols).square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "broadcast_to",
+            Box::new(|x| x[0].broadcast_to((3, 4)).square()),
+            vec![a(rng, (1, 4))],
+        ),
+        (
+            "concat columns",
+            Box::new(|x| Var::concat(&[x[0].clone(), x[1].square()], Axis::Cols).square()),
+            vec![a(rng, (3, 2)), a(rng, (3, 3))],
+        ),
+        (
+            "concat rows",
+            Box::new(|x| Var::concat(&[x[0].clone(), x[1].clone()], Axis::Rows).square()),
+            vec![a(rng, (2, 3)), a(rng, (1, 3))],
+        ),
+        (
+            "slice columns",
+            Box::new(|x| x[0].slice(Axis::Cols, 1, 3).square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "slice rows",
+            Box::new(|x| x[0].slice(Axis::Rows, 1, 2).square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "split",
+            Box::new(|x| {
+                let p = x[0].split(Axis::Cols, &[1, 3]);
+                p[0].mul(&p[1].sum_axis(Axis::Cols))
+            }),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "layer_norm",
+            Box::new(|x| x[0].layer_norm(1e-5)),
+            vec![a(rng, (3, 5))],
+        ),
+        (
+            "mse",
+            Box::new(|x| x[0].mse(&x[1])),
+            vec![a(rng, (3, 4)), a(rng, (3, 4))],
+        ),
+    ];
+    for (name, f, inputs) in cases {
+        check(name, f, inputs, rng);
+    }
+}
+
+#[test]
+fn detach_stops_the_gradient() {
+    let x = Var::param(Tensor::from_vec(vec![2.0f64, -3.0], (1, 2)));
+    let g = grad(&x.mul(&x.detach()).sum(), std::slice::from_ref(&x), false);
+    assert_eq!(
+        g[0].value().data(),
+        &[2.0, -3.0],
+        "d(x·sg(x))/dx must be sg(x), not 2x"
+    );
+}
+
+#[test]
+fn gradient_without_create_graph_records_nothing() {
+    let x = Var::param(Tensor::from_vec(vec![0.5f64, 1.5], (1, 2)));
+    let g = grad(&x.tanh().sum(), std::slice::from_ref(&x), false);
+    assert!(!g[0].requires_grad());
+    let g2 = grad(&x.tanh().sum(), std::slice::from_ref(&x), true);
+    assert!(g2[0].requires_grad());
+}
+
+#[test]
+fn long_chains_do_not_overflow_the_stack() {
+    let x = Var::param(Tensor::scalar(1.0f64));
+    let mut y = x.clone();
+    for _ in 0..200_000 {
+        y = y.mul_scalar(1.0);
+    }
+    let g = grad(&y, std::slice::from_ref(&x), false);
+    assert_eq!(g[0].item(), 1.0);
+    drop(y);
+}
+
+#[test]
+fn models_match_finite_differences_to_second_order() {
+    use dynamics::{Lstm, Mlp};
+    let rng = &mut StdRng::seed_from_u64(11);
+    // MLP with a bias-transformation vector (non-zero, so that its gradient path is generic).
+    let mlp = Mlp::new(3, &[5, 4], 2).with_bias_transform(2);
+    let x = Var::constant(away_from_zero(rng, (4, 3), 0.1, 1.0));
+    let params: Vec<Tensor<f64>> = mlp
+        .init::<f64>(rng)
+        .values()
+        .iter()
+        .map(|t| t.map(|v| v + 0.1))
+        .collect();
+    let f: F = Box::new(move |p| mlp.forward(p, &x));
+    check("mlp with bias transformation", f, params, rng);
+
+    // Two-layer LSTM unrolled over three steps.
+    let lstm = Lstm::new(2, 3, 2, 2);
+    let xs: Vec<_> = (0..3)
+        .map(|_| Var::constant(away_from_zero(rng, (2, 2), 0.1, 1.0)))
+        .collect();
+    let params = lstm.init::<f64>(rng).values();
+    let f: F = Box::new(move |p| {
+        let mut state = lstm.zero_state(2);
+        let mut outs = Vec::new();
+        for x in &xs {
+            let (y, next) = lstm.step(p, x, &state);
+            outs.push(y);
+            state = next;
+        }
+        Var::concat(&outs, Axis::Rows)
+    });
+    check("lstm over three steps", f, params, rng);
+}

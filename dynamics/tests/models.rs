@@ -1,0 +1,227 @@
+//! Optimizers, normalizer, checkpoints and the tape-free inference path.
+
+use dynamics::infer::{LstmInference, MlpInference};
+use dynamics::optim::{clip_by_global_norm, clip_by_value, Adam};
+use dynamics::{Checkpoint, CheckpointError, Lstm, Mlp, Normalizer, Params, Tensor, Var};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+fn random(rng: &mut StdRng, shape: (usize, usize)) -> Tensor<f32> {
+    Tensor::from_fn(shape, |_, _| rng.random_range(-1.0..1.0))
+}
+
+#[test]
+fn adam_matches_the_bias_corrected_update() {
+    let mut params = Params::new(vec![(
+        "w".into(),
+        Tensor::from_vec(vec![1.0f64, -2.0], (1, 2)),
+    )]);
+    let mut adam = Adam::new(0.1);
+    let grads = [[0.5, -4.0], [0.1, 1.0], [-0.3, 2.0]];
+    let (mut m, mut v, mut w) = ([0.0f64; 2], [0.0f64; 2], [1.0f64, -2.0]);
+    for (t, g) in grads.iter().enumerate() {
+        adam.step(&mut params, &[Tensor::from_vec(g.to_vec(), (1, 2))]);
+        for i in 0..2 {
+            m[i] = 0.9 * m[i] + 0.1 * g[i];
+            v[i] = 0.999 * v[i] + 0.001 * g[i] * g[i];
+            let m_hat = m[i] / (1.0 - 0.9f64.powi(t as i32 + 1));
+            let v_hat = v[i] / (1.0 - 0.999f64.powi(t as i32 + 1));
+            w[i] -= 0.1 * m_hat / (v_hat.sqrt() + 1e-8);
+        }
+        for i in 0..2 {
+            assert!(
+                (params.vars[0].value().data()[i] - w[i]).abs() < 1e-12,
+                "step {t}"
+            );
+        }
+    }
+    // Bias correction: the first step moves each weight by about lr, whatever the gradient's size.
+    let mut fresh = Params::new(vec![("w".into(), Tensor::from_vec(vec![0.0f64], (1, 1)))]);
+    Adam::new(0.1).step(&mut fresh, &[Tensor::scalar(1e-3)]);
+    assert!((fresh.vars[0].item() + 0.1).abs() < 1e-6);
+}
+
+#[test]
+fn gradient_clipping_by_value_and_global_norm() {
+    let mut g = vec![
+        Tensor::from_vec(vec![3.0f64, -4.0], (1, 2)),
+        Tensor::from_vec(vec![12.0], (1, 1)),
+    ];
+    let norm = clip_by_global_norm(&mut g, 6.5);
+    assert_eq!(norm, 13.0);
+    let after: f64 = g
+        .iter()
+        .flat_map(|t| t.data())
+        .map(|x| x * x)
+        .sum::<f64>()
+        .sqrt();
+    assert!((after - 6.5).abs() < 1e-12);
+    assert!(
+        (g[0].data()[0] / g[0].data()[1] + 0.75).abs() < 1e-12,
+        "direction is kept"
+    );
+    clip_by_value(&mut g, 1.0);
+    assert!(g.iter().flat_map(|t| t.data()).all(|x| x.abs() <= 1.0));
+    let mut small = vec![Tensor::from_vec(vec![0.1f64], (1, 1))];
+    clip_by_global_norm(&mut small, 1.0);
+    assert_eq!(
+        small[0].item(),
+        0.1,
+        "a gradient inside the norm is left alone"
+    );
+}
+
+#[test]
+fn normalizer_standardizes_and_survives_constant_columns() {
+    let rng = &mut StdRng::seed_from_u64(1);
+    let data = Tensor::from_fn((500, 3), |_, c| {
+        if c == 2 {
+            4.0
+        } else {
+            rng.random_range(-3.0..7.0) * (c + 1) as f64
+        }
+    });
+    let norm = Normalizer::fit(&data);
+    let z = norm.normalize(&data);
+    let again = Normalizer::fit(&z);
+    for c in 0..2 {
+        assert!(again.mean[c].abs() < 1e-9 && (again.std[c] - 1.0).abs() < 1e-9);
+    }
+    assert_eq!(norm.std[2], 1.0, "constant column gets std 1");
+    assert!(z.all_finite());
+    let back = norm.denormalize(&z);
+    assert!(back.zip(&data, |a, b| a - b).max_abs() < 1e-9);
+    let json = serde_json::to_string(&norm).unwrap();
+    assert_eq!(serde_json::from_str::<Normalizer>(&json).unwrap(), norm);
+}
+
+#[test]
+fn checkpoints_round_trip_and_name_what_does_not_match() {
+    let dir = std::env::temp_dir().join(format!("limber-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("model.safetensors");
+    let mlp = Mlp::new(4, &[8, 8], 3);
+    let params: Params<f32> = mlp.init(&mut StdRng::seed_from_u64(2));
+    let norm = Normalizer::identity(4);
+    Checkpoint::new(&params)
+        .with_meta("architecture", &mlp)
+        .with_meta("normalizer", &norm)
+        .save(&path)
+        .unwrap();
+
+    let loaded = Checkpoint::<f32>::load(&path).unwrap();
+    assert_eq!(loaded.meta::<Mlp>("architecture").unwrap(), mlp);
+    assert_eq!(loaded.meta::<Normalizer>("normalizer").unwrap(), norm);
+    assert_eq!(loaded.meta::<String>("format").unwrap(), "limber");
+    let back = loaded.params(&mlp.param_shapes(), "").unwrap();
+    assert_eq!(back.names, params.names);
+    assert_eq!(back.values(), params.values());
+
+    let wider = Mlp::new(4, &[16, 8], 3);
+    let err = loaded.params(&wider.param_shapes(), "").unwrap_err();
+    assert!(
+        matches!(&err, CheckpointError::Shape { name, .. } if name == "layers.0.weight"),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains("layers.0.weight")
+            && err.to_string().contains("model.safetensors")
+    );
+    let deeper = Mlp::new(4, &[8, 8, 8], 3);
+    let err = loaded.params(&deeper.param_shapes(), "").unwrap_err();
+    assert!(err.to_string().contains("layers.2.weight"), "{err}");
+    let shallower = Mlp::new(4, &[8], 3);
+    let err = loaded.params(&shallower.param_shapes(), "").unwrap_err();
+    assert!(
+        matches!(
+            err,
+            CheckpointError::Shape { .. } | CheckpointError::Unexpected { .. }
+        ),
+        "{err}"
+    );
+    let err = Checkpoint::<f64>::load(&path).unwrap_err();
+    assert!(matches!(err, CheckpointError::Dtype { .. }), "{err}");
+    assert!(matches!(
+        loaded.meta::<Lstm>("architecture").unwrap_err(),
+        CheckpointError::Metadata { .. }
+    ));
+
+    std::fs::write(dir.join("junk.safetensors"), b"not a checkpoint").unwrap();
+    let err = Checkpoint::<f32>::load(dir.join("junk.safetensors")).unwrap_err();
+    assert!(err.to_string().contains("junk.safetensors"), "{err}");
+    // Python-readable: the header is plain safetensors JSON with our metadata.
+    let bytes = std::fs::read(&path).unwrap();
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header_len]).unwrap();
+    assert_eq!(
+        header["layers.0.weight"]["shape"],
+        serde_json::json!([4, 8])
+    );
+    assert_eq!(header["__metadata__"]["format"], "\"limber\"");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn mlp_inference_equals_the_graph_forward() {
+    let rng = &mut StdRng::seed_from_u64(3);
+    for bt in [0, 3] {
+        let mlp = Mlp::new(7, &[32, 16], 5).with_bias_transform(bt);
+        let init: Params<f32> = mlp.init(rng);
+        let params = init.with_values(
+            init.values()
+                .iter()
+                .map(|t| t.zip(&random(rng, t.shape()), |a, b| a + 0.1 * b))
+                .collect(),
+        );
+        let mut inference = MlpInference::new(&mlp, &params);
+        for rows in [1, 130, 300] {
+            let x = random(rng, (rows, 7));
+            let expected = mlp.forward(&params.vars, &Var::constant(x.clone()));
+            let mut out = vec![0.0; rows * 5];
+            inference.forward(x.data(), &mut out);
+            let diff = expected
+                .value()
+                .zip(&Tensor::from_vec(out, (rows, 5)), |a, b| a - b)
+                .max_abs();
+            assert!(
+                diff < 1e-5,
+                "bias transform {bt}, {rows} rows: differs by {diff}"
+            );
+        }
+    }
+}
+
+#[test]
+fn lstm_inference_equals_the_graph_steps() {
+    let rng = &mut StdRng::seed_from_u64(4);
+    let lstm = Lstm::new(4, 16, 2, 3);
+    let params: Params<f32> = lstm.init(rng);
+    let rows = 200;
+    // Every row starts from the same non-zero state, as MPC candidates do.
+    let h0: Vec<Vec<f32>> = (0..2).map(|_| random(rng, (1, 16)).to_vec()).collect();
+    let c0: Vec<Vec<f32>> = (0..2).map(|_| random(rng, (1, 16)).to_vec()).collect();
+    let mut state = dynamics::LstmState {
+        h: h0
+            .iter()
+            .map(|v| Var::constant(Tensor::from_vec(v.clone(), (1, 16)).broadcast_to((rows, 16))))
+            .collect(),
+        c: c0
+            .iter()
+            .map(|v| Var::constant(Tensor::from_vec(v.clone(), (1, 16)).broadcast_to((rows, 16))))
+            .collect(),
+    };
+    let mut inference = LstmInference::new(&lstm, &params);
+    inference.reset(rows, &h0, &c0);
+    for _ in 0..4 {
+        let x = random(rng, (rows, 4));
+        let (y, next) = lstm.step(&params.vars, &Var::constant(x.clone()), &state);
+        state = next;
+        let mut out = vec![0.0; rows * 3];
+        inference.step(x.data(), &mut out);
+        let diff = y
+            .value()
+            .zip(&Tensor::from_vec(out, (rows, 3)), |a, b| a - b)
+            .max_abs();
+        assert!(diff < 1e-5, "differs by {diff}");
+    }
+}
