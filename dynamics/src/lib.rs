@@ -10,6 +10,7 @@ pub mod nn;
 pub mod normalizer;
 mod ops;
 pub mod optim;
+pub mod sine;
 pub mod tensor;
 pub mod var;
 
