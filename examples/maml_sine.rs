@@ -38,10 +38,8 @@ struct Args {
 }
 
 fn run(config: &SineConfig, method: Method, lr: f32) -> SineReport {
-    let bar = ProgressBar::new(config.iterations as u64).with_style(
-        ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} {eta}")
-            .expect("valid template"),
-    );
+    let bar = ProgressBar::new(config.iterations as u64)
+        .with_style(ProgressStyle::with_template("{msg:>10} {bar:40} {pos}/{len} {eta}").expect("valid template"));
     bar.set_message(format!("{method:?}").to_lowercase());
     let theta = train(config, method, |i| {
         if i % 100 == 0 {

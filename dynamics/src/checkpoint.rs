@@ -18,17 +18,12 @@ use crate::Float;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("checkpoint {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("checkpoint {path}: not a readable safetensors file ({message})")]
     Format { path: PathBuf, message: String },
     #[error("checkpoint {path}: tensor `{name}` is missing")]
     Missing { path: PathBuf, name: String },
-    #[error(
-        "checkpoint {path}: tensor `{name}` has shape {found:?}, the model needs {expected:?}"
-    )]
+    #[error("checkpoint {path}: tensor `{name}` has shape {found:?}, the model needs {expected:?}")]
     Shape {
         path: PathBuf,
         name: String,
@@ -113,15 +108,13 @@ impl<T: Float> Checkpoint<T> {
 
     /// The parameters a model with these names and shapes needs, in its order. Any missing,
     /// misshapen or extra tensor under `prefix` is an error that names it.
-    pub fn params(
-        &self,
-        expected: &[(String, Shape)],
-        prefix: &str,
-    ) -> Result<Params<T>, CheckpointError> {
+    pub fn params(&self, expected: &[(String, Shape)], prefix: &str) -> Result<Params<T>, CheckpointError> {
         let path = || self.path.clone();
-        if let Some((name, _)) = self.tensors.iter().find(|(n, _)| {
-            n.starts_with(prefix) && !expected.iter().any(|(e, _)| *e == n[prefix.len()..])
-        }) {
+        if let Some((name, _)) = self
+            .tensors
+            .iter()
+            .find(|(n, _)| n.starts_with(prefix) && !expected.iter().any(|(e, _)| *e == n[prefix.len()..]))
+        {
             return Err(CheckpointError::Unexpected {
                 path: path(),
                 name: name.clone(),
@@ -170,16 +163,11 @@ impl<T: Float> Checkpoint<T> {
                 TensorView::new(T::DTYPE, vec![*r, *c], b).expect("sizes match by construction"),
             )
         });
-        let metadata: HashMap<String, String> = self
-            .metadata
-            .iter()
-            .map(|(k, v)| (k.clone(), v.to_string()))
-            .collect();
-        let data =
-            safetensors::serialize(views, Some(metadata)).map_err(|e| CheckpointError::Format {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })?;
+        let metadata: HashMap<String, String> = self.metadata.iter().map(|(k, v)| (k.clone(), v.to_string())).collect();
+        let data = safetensors::serialize(views, Some(metadata)).map_err(|e| CheckpointError::Format {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         let tmp = path.with_extension("safetensors.tmp");
         std::fs::write(&tmp, data).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
@@ -199,8 +187,7 @@ impl<T: Float> Checkpoint<T> {
         let st = SafeTensors::deserialize(&data).map_err(format)?;
         let mut metadata = BTreeMap::new();
         for (k, v) in header.metadata().iter().flatten() {
-            let value =
-                serde_json::from_str(v).unwrap_or_else(|_| serde_json::Value::String(v.clone()));
+            let value = serde_json::from_str(v).unwrap_or_else(|_| serde_json::Value::String(v.clone()));
             metadata.insert(k.clone(), value);
         }
         let mut tensors = Vec::new();
@@ -229,11 +216,7 @@ impl<T: Float> Checkpoint<T> {
                 }
             };
             let size = std::mem::size_of::<T>();
-            let values = view
-                .data()
-                .chunks_exact(size)
-                .map(T::from_le_bytes)
-                .collect();
+            let values = view.data().chunks_exact(size).map(T::from_le_bytes).collect();
             tensors.push((name, Tensor::from_vec(values, shape)));
         }
         Ok(Self {

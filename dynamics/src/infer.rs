@@ -60,11 +60,7 @@ impl<T: Float> MlpInference<T> {
         } else {
             Vec::new()
         };
-        let width = layers
-            .iter()
-            .map(|l| l.inputs.max(l.outputs))
-            .max()
-            .unwrap_or(0);
+        let width = layers.iter().map(|l| l.inputs.max(l.outputs)).max().unwrap_or(0);
         Self {
             layers,
             inputs: mlp.inputs,
@@ -84,8 +80,7 @@ impl<T: Float> MlpInference<T> {
         let chunks = rows.div_ceil(self.chunk_rows);
         let size = self.chunk_rows * self.width;
         while self.scratch.len() < chunks {
-            self.scratch
-                .push((vec![T::zero(); size], vec![T::zero(); size]));
+            self.scratch.push((vec![T::zero(); size], vec![T::zero(); size]));
         }
     }
 
@@ -195,9 +190,7 @@ impl<T: Float> LstmInference<T> {
             for l in 0..layers {
                 for (state, init) in [(&mut chunk.h[l], h.get(l)), (&mut chunk.c[l], c.get(l))] {
                     match init {
-                        Some(v) => state
-                            .chunks_exact_mut(hd)
-                            .for_each(|row| row.copy_from_slice(v)),
+                        Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
                         None => state.fill(T::zero()),
                     }
                 }
@@ -240,15 +233,7 @@ impl<T: Float> LstmInference<T> {
                         dst[input..].copy_from_slice(&st.h[l][r * hd..(r + 1) * hd]);
                     }
                     let z = &mut st.z[..n * 4 * hd];
-                    gemm(
-                        z,
-                        &st.xh[..n * width],
-                        &cell.w,
-                        (n, width, 4 * hd),
-                        false,
-                        false,
-                        false,
-                    );
+                    gemm(z, &st.xh[..n * width], &cell.w, (n, width, 4 * hd), false, false, false);
                     bias_act(z, &cell.b, false);
                     let (h, c) = (&mut st.h[l], &mut st.c[l]);
                     for r in 0..n {

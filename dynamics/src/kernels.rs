@@ -40,15 +40,7 @@ pub fn gemm<T: Float>(
 /// The per-type GEMM entry point; implemented for `f32` and `f64`.
 pub trait Gemm: Sized {
     #[allow(clippy::too_many_arguments)]
-    fn gemm(
-        c: &mut [Self],
-        a: &[Self],
-        b: &[Self],
-        mkn: (usize, usize, usize),
-        ta: bool,
-        tb: bool,
-        accumulate: bool,
-    );
+    fn gemm(c: &mut [Self], a: &[Self], b: &[Self], mkn: (usize, usize, usize), ta: bool, tb: bool, accumulate: bool);
 }
 
 macro_rules! impl_gemm {
@@ -74,11 +66,7 @@ macro_rules! impl_gemm {
                     MatRef::from_row_major_slice(b, k, n)
                 };
                 let c = MatMut::from_row_major_slice_mut(c, m, n);
-                let accum = if accumulate {
-                    Accum::Add
-                } else {
-                    Accum::Replace
-                };
+                let accum = if accumulate { Accum::Add } else { Accum::Replace };
                 matmul(c, accum, a, b, 1.0, Par::Seq);
             }
         }

@@ -28,11 +28,7 @@ pub fn adapt<T: Float>(
     let mut phi = theta.to_vec();
     for _ in 0..steps {
         let g = grad(&loss(&phi), &phi, order == Order::Second);
-        phi = phi
-            .iter()
-            .zip(&g)
-            .map(|(p, g)| p.sub(&g.mul_scalar(alpha)))
-            .collect();
+        phi = phi.iter().zip(&g).map(|(p, g)| p.sub(&g.mul_scalar(alpha))).collect();
     }
     phi
 }
@@ -46,4 +42,54 @@ pub fn reptile<T: Float>(theta: &Params<T>, adapted: &[Tensor<T>], epsilon: T) -
         .map(|(t, a)| t.value().zip(a, |t, a| t + epsilon * (a - t)))
         .collect();
     theta.with_values(values)
+}
+
+/// One task's data for a meta-gradient: `past` adapts, `future` is the loss (thesis eq. 15–16).
+pub struct Window<T: Float> {
+    pub past: (Var<T>, Var<T>),
+    pub future: (Var<T>, Var<T>),
+}
+
+/// The mean over tasks of `∇θ loss(adapt(θ, past), future)`, with `steps` inner steps of size
+/// `alpha`, and the mean post-update loss. Tasks run in parallel (rayon), each on its own graph
+/// with single-threaded GEMMs; the sum is taken in task order, so results are deterministic.
+pub fn meta_gradient<T: Float>(
+    theta: &Params<T>,
+    windows: &[Window<T>],
+    steps: usize,
+    alpha: T,
+    order: Order,
+    loss: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
+) -> (Vec<Tensor<T>>, T) {
+    use rayon::prelude::*;
+    let per_task: Vec<(Vec<Tensor<T>>, T)> = windows
+        .par_iter()
+        .map(|w| {
+            let phi = adapt(&theta.vars, steps, alpha, order, |p| loss(p, &w.past));
+            let l = loss(&phi, &w.future);
+            let g = grad(&l, &theta.vars, false)
+                .into_iter()
+                .map(|g| g.value().clone())
+                .collect();
+            (g, l.item())
+        })
+        .collect();
+    let mean_loss = per_task.iter().map(|(_, l)| *l).sum::<T>() / T::c(windows.len().max(1) as f64);
+    let grads: Vec<Vec<Tensor<T>>> = per_task.into_iter().map(|(g, _)| g).collect();
+    (mean_of(&grads), mean_loss)
+}
+
+/// The element-wise mean of per-task tensor lists (all of the same shapes), in task order.
+pub fn mean_of<T: Float>(per_task: &[Vec<Tensor<T>>]) -> Vec<Tensor<T>> {
+    assert!(!per_task.is_empty(), "mean_of: no tasks");
+    let scale = T::one() / T::c(per_task.len() as f64);
+    (0..per_task[0].len())
+        .map(|i| {
+            let mut sum = per_task[0][i].to_vec();
+            for g in &per_task[1..] {
+                sum.iter_mut().zip(g[i].data()).for_each(|(s, &x)| *s = *s + x);
+            }
+            Tensor::from_vec(sum.into_iter().map(|s| s * scale).collect(), per_task[0][i].shape())
+        })
+        .collect()
 }

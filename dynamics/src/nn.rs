@@ -55,19 +55,14 @@ impl<T: Float> Params<T> {
     }
 
     pub fn get(&self, name: &str) -> Option<&Var<T>> {
-        self.names
-            .iter()
-            .position(|n| n == name)
-            .map(|i| &self.vars[i])
+        self.names.iter().position(|n| n == name).map(|i| &self.vars[i])
     }
 }
 
 /// Glorot (Xavier) uniform initialization for an `inputs × outputs` weight.
 pub fn glorot_uniform<T: Float>(rng: &mut impl Rng, (inputs, outputs): Shape) -> Tensor<T> {
     let limit = (6.0 / (inputs + outputs) as f64).sqrt();
-    Tensor::from_fn((inputs, outputs), |_, _| {
-        T::c(rng.random_range(-limit..limit))
-    })
+    Tensor::from_fn((inputs, outputs), |_, _| T::c(rng.random_range(-limit..limit)))
 }
 
 /// An affine layer `x·W + b`: parameters `[W (in × out), b (1 × out)]`.
@@ -157,10 +152,7 @@ impl Mlp {
             named.push((format!("layers.{i}.bias"), b));
         }
         if self.bias_transform > 0 {
-            named.push((
-                "bias_transform".into(),
-                Tensor::zeros((1, self.bias_transform)),
-            ));
+            named.push(("bias_transform".into(), Tensor::zeros((1, self.bias_transform))));
         }
         Params::new(named)
     }
@@ -227,10 +219,7 @@ impl Lstm {
         let mut out = Vec::new();
         for l in 0..self.layers {
             let input = if l == 0 { self.inputs } else { self.hidden };
-            out.push((
-                format!("lstm.{l}.weight"),
-                (input + self.hidden, 4 * self.hidden),
-            ));
+            out.push((format!("lstm.{l}.weight"), (input + self.hidden, 4 * self.hidden)));
             out.push((format!("lstm.{l}.bias"), (1, 4 * self.hidden)));
         }
         out.push(("head.weight".into(), (self.hidden, self.outputs)));
@@ -247,13 +236,7 @@ impl Lstm {
                 let value = if name.ends_with("weight") {
                     glorot_uniform(rng, shape)
                 } else if name.starts_with("lstm") {
-                    Tensor::from_fn(shape, |_, c| {
-                        if (h..2 * h).contains(&c) {
-                            T::one()
-                        } else {
-                            T::zero()
-                        }
-                    })
+                    Tensor::from_fn(shape, |_, c| if (h..2 * h).contains(&c) { T::one() } else { T::zero() })
                 } else {
                     Tensor::zeros(shape)
                 };
@@ -270,19 +253,11 @@ impl Lstm {
                 .map(|_| Var::constant(Tensor::zeros((rows, self.hidden))))
                 .collect()
         };
-        LstmState {
-            h: zeros(),
-            c: zeros(),
-        }
+        LstmState { h: zeros(), c: zeros() }
     }
 
     /// One time step: `x` is `rows × inputs`; returns the head's output and the new state.
-    pub fn step<T: Float>(
-        &self,
-        params: &[Var<T>],
-        x: &Var<T>,
-        state: &LstmState<T>,
-    ) -> (Var<T>, LstmState<T>) {
+    pub fn step<T: Float>(&self, params: &[Var<T>], x: &Var<T>, state: &LstmState<T>) -> (Var<T>, LstmState<T>) {
         assert_eq!(
             params.len(),
             2 * self.layers + 2,

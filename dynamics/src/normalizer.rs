@@ -55,17 +55,13 @@ impl Normalizer {
     /// `(x − mean) / std`, row by row.
     pub fn normalize<T: Float>(&self, x: &Tensor<T>) -> Tensor<T> {
         self.check(x);
-        Tensor::from_fn(x.shape(), |r, c| {
-            T::c((x.get(r, c).f64() - self.mean[c]) / self.std[c])
-        })
+        Tensor::from_fn(x.shape(), |r, c| T::c((x.get(r, c).f64() - self.mean[c]) / self.std[c]))
     }
 
     /// `x · std + mean`, row by row.
     pub fn denormalize<T: Float>(&self, x: &Tensor<T>) -> Tensor<T> {
         self.check(x);
-        Tensor::from_fn(x.shape(), |r, c| {
-            T::c(x.get(r, c).f64() * self.std[c] + self.mean[c])
-        })
+        Tensor::from_fn(x.shape(), |r, c| T::c(x.get(r, c).f64() * self.std[c] + self.mean[c]))
     }
 
     fn check<T: Float>(&self, x: &Tensor<T>) {

@@ -200,10 +200,7 @@ fn dim(shape: Shape, axis: Axis) -> usize {
 
 /// A constant 0/1 mask of where `keep` holds on `a`'s value.
 fn mask<T: Float>(a: &Var<T>, keep: impl Fn(T) -> bool) -> Var<T> {
-    Var::constant(
-        a.value()
-            .map(|x| if keep(x) { T::one() } else { T::zero() }),
-    )
+    Var::constant(a.value().map(|x| if keep(x) { T::one() } else { T::zero() }))
 }
 
 impl<T: Float> Var<T> {
@@ -250,10 +247,7 @@ impl<T: Float> Var<T> {
 
     /// `x^p` for a constant exponent.
     pub fn powf(&self, p: T) -> Var<T> {
-        Var::from_op(
-            self.value().map(|x| x.powf(p)),
-            Op::PowScalar(self.clone(), p),
-        )
+        Var::from_op(self.value().map(|x| x.powf(p)), Op::PowScalar(self.clone(), p))
     }
 
     /// Matrix product `self · other`.
@@ -292,8 +286,7 @@ impl<T: Float> Var<T> {
 
     pub fn relu(&self) -> Var<T> {
         Var::from_op(
-            self.value()
-                .map(|x| if x > T::zero() { x } else { T::zero() }),
+            self.value().map(|x| if x > T::zero() { x } else { T::zero() }),
             Op::Relu(self.clone()),
         )
     }
@@ -315,10 +308,7 @@ impl<T: Float> Var<T> {
 
     /// Clamps every element into `[lo, hi]`; the gradient passes only inside the range.
     pub fn clip(&self, lo: T, hi: T) -> Var<T> {
-        Var::from_op(
-            self.value().map(|x| x.max(lo).min(hi)),
-            Op::Clip(self.clone(), lo, hi),
-        )
+        Var::from_op(self.value().map(|x| x.max(lo).min(hi)), Op::Clip(self.clone(), lo, hi))
     }
 
     /// Sums over broadcast dimensions down to `shape` (`1 × 1`, `1 × n` or `m × 1`).
@@ -334,10 +324,7 @@ impl<T: Float> Var<T> {
         if shape == self.shape() {
             return self.clone();
         }
-        Var::from_op(
-            self.value().broadcast_to(shape),
-            Op::BroadcastTo(self.clone()),
-        )
+        Var::from_op(self.value().broadcast_to(shape), Op::BroadcastTo(self.clone()))
     }
 
     /// Sum of all elements (`1 × 1`).
@@ -399,10 +386,7 @@ impl<T: Float> Var<T> {
             return parts[0].clone();
         }
         let values: Vec<&Tensor<T>> = parts.iter().map(Var::value).collect();
-        Var::from_op(
-            Tensor::concat(&values, axis),
-            Op::Concat(parts.to_vec(), axis),
-        )
+        Var::from_op(Tensor::concat(&values, axis), Op::Concat(parts.to_vec(), axis))
     }
 
     /// Normalizes each row to zero mean and unit variance (a composite of the ops above).

@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::meta::{adapt, Order};
+use crate::meta::{adapt, mean_of, meta_gradient, Order, Window};
 use crate::optim::{Adam, Sgd};
 use crate::{grad, Mlp, Params, Tensor, Var};
 
@@ -119,57 +119,45 @@ pub fn train(config: &SineConfig, method: Method, mut progress: impl FnMut(usize
         let tasks: Vec<SineTask> = (0..config.meta_batch)
             .map(|_| SineTask::sample(&mut rng, config.k))
             .collect();
-        let per_task: Vec<Vec<Tensor<f32>>> = tasks
-            .par_iter()
-            .map(|task| {
-                let vars = &theta.vars;
-                let loss = match method {
-                    Method::Maml | Method::Fomaml => {
-                        let order = if method == Method::Maml {
-                            Order::Second
-                        } else {
-                            Order::First
-                        };
-                        let phi = adapt(vars, 1, config.alpha, order, |p| mse(&mlp, p, &task.a));
-                        mse(&mlp, &phi, &task.b)
-                    }
-                    Method::Pretrained => mse(&mlp, vars, &task.all()),
-                    Method::Reptile => {
-                        let all = task.all();
-                        let phi = adapt(
-                            vars,
-                            config.reptile_steps,
-                            config.alpha,
-                            Order::First,
-                            |p| mse(&mlp, p, &all),
-                        );
-                        let _no_grad = crate::no_grad();
-                        return vars
+        let mean = match method {
+            Method::Maml | Method::Fomaml => {
+                let order = if method == Method::Maml {
+                    Order::Second
+                } else {
+                    Order::First
+                };
+                let windows: Vec<Window<f32>> = tasks.into_iter().map(|t| Window { past: t.a, future: t.b }).collect();
+                meta_gradient(&theta, &windows, 1, config.alpha, order, |p, d| mse(&mlp, p, d)).0
+            }
+            Method::Pretrained => {
+                let per_task: Vec<Vec<Tensor<f32>>> = tasks
+                    .par_iter()
+                    .map(|t| {
+                        let g = grad(&mse(&mlp, &theta.vars, &t.all()), &theta.vars, false);
+                        g.into_iter().map(|g| g.value().clone()).collect()
+                    })
+                    .collect();
+                mean_of(&per_task)
+            }
+            Method::Reptile => {
+                let per_task: Vec<Vec<Tensor<f32>>> = tasks
+                    .par_iter()
+                    .map(|t| {
+                        let all = t.all();
+                        let phi = adapt(&theta.vars, config.reptile_steps, config.alpha, Order::First, |p| {
+                            mse(&mlp, p, &all)
+                        });
+                        theta
+                            .vars
                             .iter()
                             .zip(&phi)
                             .map(|(t, p)| t.value().zip(p.value(), |t, p| t - p))
-                            .collect();
-                    }
-                };
-                grad(&loss, vars, false)
-                    .into_iter()
-                    .map(|g| g.value().clone())
-                    .collect()
-            })
-            .collect();
-        let scale = 1.0 / config.meta_batch as f32;
-        let mean: Vec<Tensor<f32>> = (0..theta.len())
-            .map(|i| {
-                let mut sum = per_task[0][i].to_vec();
-                for g in &per_task[1..] {
-                    sum.iter_mut().zip(g[i].data()).for_each(|(s, x)| *s += x);
-                }
-                Tensor::from_vec(
-                    sum.into_iter().map(|s| s * scale).collect(),
-                    per_task[0][i].shape(),
-                )
-            })
-            .collect();
+                            .collect()
+                    })
+                    .collect();
+                mean_of(&per_task)
+            }
+        };
         adam.step(&mut theta, &mean);
         progress(it + 1);
     }

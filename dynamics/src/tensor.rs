@@ -122,10 +122,7 @@ impl<T: Float> Tensor<T> {
 
     /// The same data in another precision.
     pub fn cast<U: Float>(&self) -> Tensor<U> {
-        Tensor::from_vec(
-            self.data.iter().map(|&x| U::c(x.f64())).collect(),
-            self.shape(),
-        )
+        Tensor::from_vec(self.data.iter().map(|&x| U::c(x.f64())).collect(), self.shape())
     }
 
     pub fn map(&self, f: impl Fn(T) -> T) -> Self {
@@ -157,16 +154,8 @@ impl<T: Float> Tensor<T> {
 
     /// `a' · b'` with optional transposes of either operand.
     pub fn matmul(&self, other: &Self, ta: bool, tb: bool) -> Self {
-        let (m, k) = if ta {
-            (self.cols, self.rows)
-        } else {
-            self.shape()
-        };
-        let (k2, n) = if tb {
-            (other.cols, other.rows)
-        } else {
-            other.shape()
-        };
+        let (m, k) = if ta { (self.cols, self.rows) } else { self.shape() };
+        let (k2, n) = if tb { (other.cols, other.rows) } else { other.shape() };
         assert_eq!(
             k,
             k2,
@@ -257,11 +246,7 @@ impl<T: Float> Tensor<T> {
                 let cols = parts[0].cols;
                 let mut data = Vec::new();
                 for p in parts {
-                    assert_eq!(
-                        p.cols, cols,
-                        "concat along rows: {} vs {} columns",
-                        p.cols, cols
-                    );
+                    assert_eq!(p.cols, cols, "concat along rows: {} vs {} columns", p.cols, cols);
                     data.extend_from_slice(&p.data);
                 }
                 Self::from_vec(data, (parts.iter().map(|p| p.rows).sum(), cols))
@@ -272,11 +257,7 @@ impl<T: Float> Tensor<T> {
                 let mut data = Vec::with_capacity(rows * cols);
                 for r in 0..rows {
                     for p in parts {
-                        assert_eq!(
-                            p.rows, rows,
-                            "concat along columns: {} vs {} rows",
-                            p.rows, rows
-                        );
+                        assert_eq!(p.rows, rows, "concat along columns: {} vs {} rows", p.rows, rows);
                         data.extend_from_slice(&p.data[r * p.cols..(r + 1) * p.cols]);
                     }
                 }
@@ -320,17 +301,11 @@ pub fn broadcast_shape(a: Shape, b: Shape) -> Shape {
     };
     match (dim(a.0, b.0), dim(a.1, b.1)) {
         (Some(r), Some(c)) => (r, c),
-        _ => panic!(
-            "shapes {}×{} and {}×{} do not broadcast",
-            a.0, a.1, b.0, b.1
-        ),
+        _ => panic!("shapes {}×{} and {}×{} do not broadcast", a.0, a.1, b.0, b.1),
     }
 }
 
 /// Row and column strides of a row-major tensor of `shape`, 0 along a size-1 (broadcast) dimension.
 fn strides((rows, cols): Shape) -> (usize, usize) {
-    (
-        if rows == 1 { 0 } else { cols },
-        if cols == 1 { 0 } else { 1 },
-    )
+    (if rows == 1 { 0 } else { cols }, if cols == 1 { 0 } else { 1 })
 }

@@ -199,12 +199,7 @@ fn reverse_topological<T: Float>(root: &Var<T>) -> Vec<Var<T>> {
             continue;
         }
         let inputs: Vec<Var<T>> = match &var.0.op {
-            Some(op) => op
-                .inputs()
-                .into_iter()
-                .filter(|v| v.requires_grad())
-                .cloned()
-                .collect(),
+            Some(op) => op.inputs().into_iter().filter(|v| v.requires_grad()).cloned().collect(),
             None => Vec::new(),
         };
         stack.push((var, true));

@@ -36,21 +36,10 @@ fn scalar_loss(f: &F, xs: &[Var<f64>], r: &Tensor<f64>) -> Var<f64> {
 }
 
 fn check(name: &str, f: F, inputs: Vec<Tensor<f64>>, rng: &mut StdRng) {
-    let out_shape = f(&inputs
-        .iter()
-        .cloned()
-        .map(Var::constant)
-        .collect::<Vec<_>>())
-    .shape();
+    let out_shape = f(&inputs.iter().cloned().map(Var::constant).collect::<Vec<_>>()).shape();
     let r = Tensor::from_fn(out_shape, |_, _| rng.random_range(-1.0..1.0));
-    let loss = |xs: &[Tensor<f64>]| {
-        scalar_loss(
-            &f,
-            &xs.iter().cloned().map(Var::constant).collect::<Vec<_>>(),
-            &r,
-        )
-        .item()
-    };
+    let loss =
+        |xs: &[Tensor<f64>]| scalar_loss(&f, &xs.iter().cloned().map(Var::constant).collect::<Vec<_>>(), &r).item();
     let gradient = |xs: &[Tensor<f64>], create_graph: bool| {
         let vars: Vec<_> = xs.iter().cloned().map(Var::param).collect();
         let g = grad(&scalar_loss(&f, &vars, &r), &vars, create_graph);
@@ -61,15 +50,9 @@ fn check(name: &str, f: F, inputs: Vec<Tensor<f64>>, rng: &mut StdRng) {
     let (_, g) = gradient(&inputs, false);
     let h = 1e-6;
     for (i, x) in inputs.iter().enumerate() {
-        assert_eq!(
-            g[i].shape(),
-            x.shape(),
-            "{name}: gradient {i} has the wrong shape"
-        );
+        assert_eq!(g[i].shape(), x.shape(), "{name}: gradient {i} has the wrong shape");
         for j in 0..x.len() {
-            let numeric = (loss(&perturbed(&inputs, i, j, h))
-                - loss(&perturbed(&inputs, i, j, -h)))
-                / (2.0 * h);
+            let numeric = (loss(&perturbed(&inputs, i, j, h)) - loss(&perturbed(&inputs, i, j, -h))) / (2.0 * h);
             let analytic = g[i].value().data()[j];
             assert!(
                 close(analytic, numeric, 1e-6),
@@ -92,11 +75,7 @@ fn check(name: &str, f: F, inputs: Vec<Tensor<f64>>, rng: &mut StdRng) {
         .unwrap();
     let hv = grad(&gv, &vars, false);
     let shifted = |s: f64| {
-        let xs: Vec<_> = inputs
-            .iter()
-            .zip(&v)
-            .map(|(x, v)| x.zip(v, |x, v| x + s * v))
-            .collect();
+        let xs: Vec<_> = inputs.iter().zip(&v).map(|(x, v)| x.zip(v, |x, v| x + s * v)).collect();
         gradient(&xs, false).1
     };
     let h = 1e-5;
@@ -158,11 +137,7 @@ fn every_op_matches_finite_differences_to_second_order() {
             Box::new(|x| x[0].div(&x[1])),
             vec![a(rng, (3, 4)), positive(rng, (3, 1))],
         ),
-        (
-            "neg",
-            Box::new(|x| x[0].neg().square()),
-            vec![a(rng, (2, 3))],
-        ),
+        ("neg", Box::new(|x| x[0].neg().square()), vec![a(rng, (2, 3))]),
         (
             "add_scalar",
             Box::new(|x| x[0].add_scalar(0.7).square()),
@@ -173,11 +148,7 @@ fn every_op_matches_finite_differences_to_second_order() {
             Box::new(|x| x[0].mul_scalar(-1.3).square()),
             vec![a(rng, (2, 3))],
         ),
-        (
-            "powf",
-            Box::new(|x| x[0].powf(2.5)),
-            vec![positive(rng, (2, 3))],
-        ),
+        ("powf", Box::new(|x| x[0].powf(2.5)), vec![positive(rng, (2, 3))]),
         (
             "matmul",
             Box::new(|x| x[0].matmul(&x[1])),
@@ -203,35 +174,15 @@ fn every_op_matches_finite_differences_to_second_order() {
             Box::new(|x| x[0].matmul(&x[0])),
             vec![a(rng, (3, 3))],
         ),
-        (
-            "transpose",
-            Box::new(|x| x[0].t().matmul(&x[0])),
-            vec![a(rng, (3, 2))],
-        ),
+        ("transpose", Box::new(|x| x[0].t().matmul(&x[0])), vec![a(rng, (3, 2))]),
         ("exp", Box::new(|x| x[0].exp()), vec![a(rng, (2, 3))]),
         ("log", Box::new(|x| x[0].log()), vec![positive(rng, (2, 3))]),
-        (
-            "sqrt",
-            Box::new(|x| x[0].sqrt()),
-            vec![positive(rng, (2, 3))],
-        ),
+        ("sqrt", Box::new(|x| x[0].sqrt()), vec![positive(rng, (2, 3))]),
         ("square", Box::new(|x| x[0].square()), vec![a(rng, (2, 3))]),
-        (
-            "relu",
-            Box::new(|x| x[0].relu().mul(&x[0])),
-            vec![a(rng, (3, 4))],
-        ),
+        ("relu", Box::new(|x| x[0].relu().mul(&x[0])), vec![a(rng, (3, 4))]),
         ("tanh", Box::new(|x| x[0].tanh()), vec![a(rng, (3, 4))]),
-        (
-            "sigmoid",
-            Box::new(|x| x[0].sigmoid()),
-            vec![a(rng, (3, 4))],
-        ),
-        (
-            "abs",
-            Box::new(|x| x[0].abs().mul(&x[0])),
-            vec![a(rng, (3, 4))],
-        ),
+        ("sigmoid", Box::new(|x| x[0].sigmoid()), vec![a(rng, (3, 4))]),
+        ("abs", Box::new(|x| x[0].abs().mul(&x[0])), vec![a(rng, (3, 4))]),
         (
             "clip",
             Box::new(|x| x[0].clip(-0.9, 0.9).square()),
@@ -242,16 +193,8 @@ fn every_op_matches_finite_differences_to_second_order() {
             Box::new(|x| x[0].clip(-0.1, 0.1).mul(&x[0])),
             vec![a(rng, (3, 4))],
         ),
-        (
-            "sum",
-            Box::new(|x| x[0].sum().square()),
-            vec![a(rng, (3, 4))],
-        ),
-        (
-            "mean",
-            Box::new(|x| x[0].mean().square()),
-            vec![a(rng, (3, 4))],
-        ),
+        ("sum", Box::new(|x| x[0].sum().square()), vec![a(rng, (3, 4))]),
+        ("mean", Box::new(|x| x[0].mean().square()), vec![a(rng, (3, 4))]),
         (
             "sum over rows",
             Box::new(|x| x[0].sum_axis(Axis::Rows).square()),
@@ -295,11 +238,7 @@ fn every_op_matches_finite_differences_to_second_order() {
             }),
             vec![a(rng, (3, 4))],
         ),
-        (
-            "layer_norm",
-            Box::new(|x| x[0].layer_norm(1e-5)),
-            vec![a(rng, (3, 5))],
-        ),
+        ("layer_norm", Box::new(|x| x[0].layer_norm(1e-5)), vec![a(rng, (3, 5))]),
         (
             "mse",
             Box::new(|x| x[0].mse(&x[1])),
@@ -315,11 +254,7 @@ fn every_op_matches_finite_differences_to_second_order() {
 fn detach_stops_the_gradient() {
     let x = Var::param(Tensor::from_vec(vec![2.0f64, -3.0], (1, 2)));
     let g = grad(&x.mul(&x.detach()).sum(), std::slice::from_ref(&x), false);
-    assert_eq!(
-        g[0].value().data(),
-        &[2.0, -3.0],
-        "d(x·sg(x))/dx must be sg(x), not 2x"
-    );
+    assert_eq!(g[0].value().data(), &[2.0, -3.0], "d(x·sg(x))/dx must be sg(x), not 2x");
 }
 
 #[test]

@@ -23,7 +23,10 @@ fn short_maml_run_adapts_in_one_step() {
         0.02,
     );
     let (pre, step1) = (maml.mean[0], maml.mean[1]);
-    assert!(pre > 2.5, "pre-update MSE {pre} is below the task-agnostic floor ≈ 3.0: the evaluation leaks task data");
+    assert!(
+        pre > 2.5,
+        "pre-update MSE {pre} is below the task-agnostic floor ≈ 3.0: the evaluation leaks task data"
+    );
     assert!(
         step1 < 0.5 * pre,
         "1-step MSE {step1} is not far below the pre-update {pre}"
@@ -33,8 +36,5 @@ fn short_maml_run_adapts_in_one_step() {
         "MAML 1-step {step1} vs pretrained 1-step {}",
         pretrained.mean[1]
     );
-    assert!(
-        maml.mean[10] < step1,
-        "more steps should keep improving at this stage"
-    );
+    assert!(maml.mean[10] < step1, "more steps should keep improving at this stage");
 }

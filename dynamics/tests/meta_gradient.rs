@@ -49,17 +49,13 @@ impl Problem {
     /// L_future after `steps` inner steps, as a plain number (inner gradients not recorded).
     fn objective(&self, theta: &[Tensor<f64>], steps: usize) -> f64 {
         let vars: Vec<_> = theta.iter().cloned().map(Var::param).collect();
-        let phi = adapt(&vars, steps, self.alpha, Order::First, |p| {
-            self.loss(p, &self.past)
-        });
+        let phi = adapt(&vars, steps, self.alpha, Order::First, |p| self.loss(p, &self.past));
         let phi: Vec<_> = phi.iter().map(Var::detach).collect();
         self.loss(&phi, &self.future).item()
     }
 
     fn meta_gradient(&self, steps: usize, order: Order) -> Vec<Tensor<f64>> {
-        let phi = adapt(&self.theta.vars, steps, self.alpha, order, |p| {
-            self.loss(p, &self.past)
-        });
+        let phi = adapt(&self.theta.vars, steps, self.alpha, order, |p| self.loss(p, &self.past));
         grad(&self.loss(&phi, &self.future), &self.theta.vars, false)
             .iter()
             .map(|g| g.value().clone())
@@ -108,10 +104,7 @@ fn second_order_meta_gradient_matches_finite_differences_one_and_two_steps() {
         let exact = p.meta_gradient(steps, Order::Second);
         let numeric = finite_differences(&p, steps);
         let err = max_relative_error(&exact, &numeric);
-        assert!(
-            err < 1e-5,
-            "{steps} inner step(s): meta-gradient relative error {err}"
-        );
+        assert!(err < 1e-5, "{steps} inner step(s): meta-gradient relative error {err}");
         // The check is sensitive: the first-order approximation is measurably different here.
         let first = p.meta_gradient(steps, Order::First);
         let fo_err = max_relative_error(&first, &numeric);
@@ -123,9 +116,7 @@ fn second_order_meta_gradient_matches_finite_differences_one_and_two_steps() {
 fn first_order_meta_gradient_is_the_gradient_at_the_adapted_parameters() {
     let p = problem(3);
     let fo = p.meta_gradient(1, Order::First);
-    let phi = adapt(&p.theta.vars, 1, p.alpha, Order::First, |x| {
-        p.loss(x, &p.past)
-    });
+    let phi = adapt(&p.theta.vars, 1, p.alpha, Order::First, |x| p.loss(x, &p.past));
     let leaves: Vec<_> = phi.iter().map(|v| Var::param(v.value().clone())).collect();
     let at_phi: Vec<_> = grad(&p.loss(&leaves, &p.future), &leaves, false)
         .iter()
@@ -149,12 +140,7 @@ fn reptile_step_matches_its_definition() {
         sgd.step(&mut phi, &g);
     }
     let updated = reptile(&p.theta, &phi.values(), epsilon);
-    for ((new, old), adapted) in updated
-        .values()
-        .iter()
-        .zip(p.theta.values())
-        .zip(phi.values())
-    {
+    for ((new, old), adapted) in updated.values().iter().zip(p.theta.values()).zip(phi.values()) {
         for ((n, o), a) in new.data().iter().zip(old.data()).zip(adapted.data()) {
             assert!((n - (o + epsilon * (a - o))).abs() < 1e-15);
         }

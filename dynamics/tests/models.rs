@@ -12,10 +12,7 @@ fn random(rng: &mut StdRng, shape: (usize, usize)) -> Tensor<f32> {
 
 #[test]
 fn adam_matches_the_bias_corrected_update() {
-    let mut params = Params::new(vec![(
-        "w".into(),
-        Tensor::from_vec(vec![1.0f64, -2.0], (1, 2)),
-    )]);
+    let mut params = Params::new(vec![("w".into(), Tensor::from_vec(vec![1.0f64, -2.0], (1, 2)))]);
     let mut adam = Adam::new(0.1);
     let grads = [[0.5, -4.0], [0.1, 1.0], [-0.3, 2.0]];
     let (mut m, mut v, mut w) = ([0.0f64; 2], [0.0f64; 2], [1.0f64, -2.0]);
@@ -28,11 +25,8 @@ fn adam_matches_the_bias_corrected_update() {
             let v_hat = v[i] / (1.0 - 0.999f64.powi(t as i32 + 1));
             w[i] -= 0.1 * m_hat / (v_hat.sqrt() + 1e-8);
         }
-        for i in 0..2 {
-            assert!(
-                (params.vars[0].value().data()[i] - w[i]).abs() < 1e-12,
-                "step {t}"
-            );
+        for (got, want) in params.vars[0].value().data().iter().zip(&w) {
+            assert!((got - want).abs() < 1e-12, "step {t}");
         }
     }
     // Bias correction: the first step moves each weight by about lr, whatever the gradient's size.
@@ -49,12 +43,7 @@ fn gradient_clipping_by_value_and_global_norm() {
     ];
     let norm = clip_by_global_norm(&mut g, 6.5);
     assert_eq!(norm, 13.0);
-    let after: f64 = g
-        .iter()
-        .flat_map(|t| t.data())
-        .map(|x| x * x)
-        .sum::<f64>()
-        .sqrt();
+    let after: f64 = g.iter().flat_map(|t| t.data()).map(|x| x * x).sum::<f64>().sqrt();
     assert!((after - 6.5).abs() < 1e-12);
     assert!(
         (g[0].data()[0] / g[0].data()[1] + 0.75).abs() < 1e-12,
@@ -64,11 +53,7 @@ fn gradient_clipping_by_value_and_global_norm() {
     assert!(g.iter().flat_map(|t| t.data()).all(|x| x.abs() <= 1.0));
     let mut small = vec![Tensor::from_vec(vec![0.1f64], (1, 1))];
     clip_by_global_norm(&mut small, 1.0);
-    assert_eq!(
-        small[0].item(),
-        0.1,
-        "a gradient inside the norm is left alone"
-    );
+    assert_eq!(small[0].item(), 0.1, "a gradient inside the norm is left alone");
 }
 
 #[test]
@@ -123,20 +108,14 @@ fn checkpoints_round_trip_and_name_what_does_not_match() {
         matches!(&err, CheckpointError::Shape { name, .. } if name == "layers.0.weight"),
         "{err}"
     );
-    assert!(
-        err.to_string().contains("layers.0.weight")
-            && err.to_string().contains("model.safetensors")
-    );
+    assert!(err.to_string().contains("layers.0.weight") && err.to_string().contains("model.safetensors"));
     let deeper = Mlp::new(4, &[8, 8, 8], 3);
     let err = loaded.params(&deeper.param_shapes(), "").unwrap_err();
     assert!(err.to_string().contains("layers.2.weight"), "{err}");
     let shallower = Mlp::new(4, &[8], 3);
     let err = loaded.params(&shallower.param_shapes(), "").unwrap_err();
     assert!(
-        matches!(
-            err,
-            CheckpointError::Shape { .. } | CheckpointError::Unexpected { .. }
-        ),
+        matches!(err, CheckpointError::Shape { .. } | CheckpointError::Unexpected { .. }),
         "{err}"
     );
     let err = Checkpoint::<f64>::load(&path).unwrap_err();
@@ -153,10 +132,7 @@ fn checkpoints_round_trip_and_name_what_does_not_match() {
     let bytes = std::fs::read(&path).unwrap();
     let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header_len]).unwrap();
-    assert_eq!(
-        header["layers.0.weight"]["shape"],
-        serde_json::json!([4, 8])
-    );
+    assert_eq!(header["layers.0.weight"]["shape"], serde_json::json!([4, 8]));
     assert_eq!(header["__metadata__"]["format"], "\"limber\"");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -183,10 +159,7 @@ fn mlp_inference_equals_the_graph_forward() {
                 .value()
                 .zip(&Tensor::from_vec(out, (rows, 5)), |a, b| a - b)
                 .max_abs();
-            assert!(
-                diff < 1e-5,
-                "bias transform {bt}, {rows} rows: differs by {diff}"
-            );
+            assert!(diff < 1e-5, "bias transform {bt}, {rows} rows: differs by {diff}");
         }
     }
 }
@@ -218,10 +191,7 @@ fn lstm_inference_equals_the_graph_steps() {
         state = next;
         let mut out = vec![0.0; rows * 3];
         inference.step(x.data(), &mut out);
-        let diff = y
-            .value()
-            .zip(&Tensor::from_vec(out, (rows, 3)), |a, b| a - b)
-            .max_abs();
+        let diff = y.value().zip(&Tensor::from_vec(out, (rows, 3)), |a, b| a - b).max_abs();
         assert!(diff < 1e-5, "differs by {diff}");
     }
 }

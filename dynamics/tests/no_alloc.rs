@@ -41,10 +41,7 @@ fn batched_forward_allocates_nothing_after_warm_up() {
     let mut mlp_inf = MlpInference::new(&mlp, &params);
     let mut lstm_inf = LstmInference::new(&lstm, &lstm_params);
     // Run inside the pool, as the planner does: jobs then go to the workers' own deques.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     let counted = pool.install(|| {
         mlp_inf.forward(&x, &mut out);
         lstm_inf.reset(rows, &[], &[]);
@@ -60,10 +57,7 @@ fn batched_forward_allocates_nothing_after_warm_up() {
     assert_eq!(counted, 0, "{counted} heap allocations in 20 warm calls");
     // The counter does see allocations: the graph path allocates on every op.
     let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let _ = mlp.forward(
-        &params.vars,
-        &dynamics::Var::constant(dynamics::Tensor::zeros((4, 26))),
-    );
+    let _ = mlp.forward(&params.vars, &dynamics::Var::constant(dynamics::Tensor::zeros((4, 26))));
     assert!(ALLOCATIONS.load(Ordering::SeqCst) > before);
     assert!(out.iter().all(|v| v.is_finite()));
 }

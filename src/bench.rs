@@ -1,0 +1,131 @@
+//! Benchmark workloads, built like the JAX peers in `../shared/peers/` build theirs: weights
+//! N(0, 1/fan-in), zero biases, standard-normal data, f32.
+
+use std::time::Instant;
+
+use dynamics::infer::MlpInference;
+use dynamics::meta::{meta_gradient, Order, Window};
+use dynamics::{Mlp, Params, Tensor, Var};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+fn normal(rng: &mut StdRng, shape: (usize, usize), scale: f32) -> Tensor<f32> {
+    Tensor::from_fn(shape, |_, _| {
+        let z: f32 = StandardNormal.sample(rng);
+        scale * z
+    })
+}
+
+/// The dynamics MLP `obs + act → hidden → obs` with the peers' initialization.
+pub fn peer_mlp(obs: usize, act: usize, hidden: &[usize], rng: &mut StdRng) -> (Mlp, Params<f32>) {
+    let mlp = Mlp::new(obs + act, hidden, obs);
+    let named = mlp
+        .param_shapes()
+        .into_iter()
+        .map(|(name, shape)| {
+            let value = if name.ends_with("weight") {
+                normal(rng, shape, 1.0 / (shape.0 as f32).sqrt())
+            } else {
+                Tensor::zeros(shape)
+            };
+            (name, value)
+        })
+        .collect();
+    (mlp, Params::new(named))
+}
+
+/// The tape-free batched forward of `rows` inputs.
+pub struct ModelWorkload {
+    pub mlp: Mlp,
+    pub inference: MlpInference<f32>,
+    pub x: Vec<f32>,
+    pub out: Vec<f32>,
+}
+
+impl ModelWorkload {
+    pub fn new(rows: usize, obs: usize, act: usize, hidden: &[usize]) -> Self {
+        let rng = &mut StdRng::seed_from_u64(0);
+        let (mlp, params) = peer_mlp(obs, act, hidden, rng);
+        let x = normal(rng, (rows, obs + act), 1.0).into_vec();
+        Self {
+            inference: MlpInference::new(&mlp, &params),
+            out: vec![0.0; rows * obs],
+            x,
+            mlp,
+        }
+    }
+
+    pub fn run(&mut self) {
+        self.inference.forward(&self.x, &mut self.out);
+    }
+
+    pub fn flops(&self) -> f64 {
+        2.0 * (self.x.len() / self.mlp.inputs) as f64 * self.mlp.macs_per_row() as f64
+    }
+}
+
+/// One GBAC meta-gradient: per task, φ = θ − α∇MSE(θ; M past), loss MSE(φ; K future).
+pub struct MetaGradWorkload {
+    pub mlp: Mlp,
+    pub theta: Params<f32>,
+    pub windows: Vec<Window<f32>>,
+    pub order: Order,
+    pub alpha: f32,
+}
+
+impl MetaGradWorkload {
+    pub fn new(tasks: usize, m: usize, k: usize, obs: usize, act: usize, hidden: &[usize], order: Order) -> Self {
+        let rng = &mut StdRng::seed_from_u64(0);
+        let (mlp, theta) = peer_mlp(obs, act, hidden, rng);
+        let mut data = |rows, cols| Var::constant(normal(rng, (rows, cols), 1.0));
+        let windows = (0..tasks)
+            .map(|_| Window {
+                past: (data(m, obs + act), data(m, obs)),
+                future: (data(k, obs + act), data(k, obs)),
+            })
+            .collect();
+        Self {
+            mlp,
+            theta,
+            windows,
+            order,
+            alpha: 0.01,
+        }
+    }
+
+    pub fn run(&self) -> (Vec<Tensor<f32>>, f32) {
+        meta_gradient(&self.theta, &self.windows, 1, self.alpha, self.order, |p, (x, y)| {
+            self.mlp.forward(p, x).mse(y)
+        })
+    }
+}
+
+/// Latency percentiles of repeated calls, after warm-up calls.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Timing {
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub min_ms: f64,
+}
+
+pub fn time(warmup: usize, repeats: usize, mut f: impl FnMut()) -> Timing {
+    for _ in 0..warmup {
+        f();
+    }
+    let mut ms: Vec<f64> = (0..repeats.max(1))
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    let at = |q: f64| ms[((ms.len() - 1) as f64 * q).round() as usize];
+    Timing {
+        p50_ms: at(0.5),
+        p99_ms: at(0.99),
+        min_ms: ms[0],
+    }
+}
