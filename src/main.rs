@@ -1,5 +1,10 @@
 //! `limber`: the command line. Parses, calls the library crates, prints.
 
+/// mimalloc keeps freed tensor buffers for reuse instead of returning them to the OS and
+/// page-faulting them back in (measured: README, "Speed").
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use dynamics::meta::Order;

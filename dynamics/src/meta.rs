@@ -28,7 +28,7 @@ pub fn adapt<T: Float>(
     let mut phi = theta.to_vec();
     for _ in 0..steps {
         let g = grad(&loss(&phi), &phi, order == Order::Second);
-        phi = phi.iter().zip(&g).map(|(p, g)| p.sub(&g.mul_scalar(alpha))).collect();
+        phi = phi.iter().zip(&g).map(|(p, g)| p.sub_scaled(g, alpha)).collect();
     }
     phi
 }

@@ -18,6 +18,7 @@ pub(crate) enum Op<T: Float> {
     Div(Var<T>, Var<T>),
     Neg(Var<T>),
     AddScalar(Var<T>),
+    SubScaled(Var<T>, Var<T>, T),
     MulScalar(Var<T>, T),
     PowScalar(Var<T>, T),
     MatMul(Var<T>, Var<T>, bool, bool),
@@ -41,7 +42,7 @@ impl<T: Float> Op<T> {
     pub(crate) fn inputs(&self) -> Vec<&Var<T>> {
         use Op::*;
         match self {
-            Add(a, b) | Sub(a, b) | Mul(a, b) | Div(a, b) | MatMul(a, b, ..) => vec![a, b],
+            Add(a, b) | Sub(a, b) | Mul(a, b) | Div(a, b) | MatMul(a, b, ..) | SubScaled(a, b, _) => vec![a, b],
             Neg(a)
             | AddScalar(a)
             | MulScalar(a, _)
@@ -66,7 +67,7 @@ impl<T: Float> Op<T> {
     pub(crate) fn into_inputs(self) -> Vec<Var<T>> {
         use Op::*;
         match self {
-            Add(a, b) | Sub(a, b) | Mul(a, b) | Div(a, b) | MatMul(a, b, ..) => vec![a, b],
+            Add(a, b) | Sub(a, b) | Mul(a, b) | Div(a, b) | MatMul(a, b, ..) | SubScaled(a, b, _) => vec![a, b],
             Neg(a)
             | AddScalar(a)
             | MulScalar(a, _)
@@ -116,6 +117,10 @@ impl<T: Float> Op<T> {
             }
             Neg(a) => push(a, &|| g.neg()),
             AddScalar(a) => push(a, &|| g.clone()),
+            SubScaled(a, b, c) => {
+                push(a, &|| g.clone());
+                push(b, &|| g.mul_scalar(-*c));
+            }
             MulScalar(a, c) => push(a, &|| g.mul_scalar(*c)),
             PowScalar(a, p) => push(a, &|| g.mul(&a.powf(*p - T::one())).mul_scalar(*p)),
             MatMul(a, b, ta, tb) => {
@@ -239,6 +244,15 @@ impl<T: Float> Var<T> {
 
     pub fn add_scalar(&self, c: T) -> Var<T> {
         Var::from_op(self.value().map(|x| x + c), Op::AddScalar(self.clone()))
+    }
+
+    /// `self − c·other` for same-shaped operands in one pass: the gradient step `θ − α·g`.
+    pub fn sub_scaled(&self, other: &Var<T>, c: T) -> Var<T> {
+        assert_eq!(self.shape(), other.shape(), "sub_scaled: shapes differ");
+        Var::from_op(
+            self.value().zip(other.value(), |a, b| a - c * b),
+            Op::SubScaled(self.clone(), other.clone(), c),
+        )
     }
 
     pub fn mul_scalar(&self, c: T) -> Var<T> {
