@@ -129,3 +129,61 @@ pub fn time(warmup: usize, repeats: usize, mut f: impl FnMut()) -> Timing {
         min_ms: ms[0],
     }
 }
+
+/// `steps` env steps with random actions from one reset, and the same trajectory as a bare
+/// `mj_step` loop (the same MuJoCo controls from the same state), so the two differ only by
+/// the env wrapper: action checks and rescaling, observations, rewards, warning checks.
+pub struct EnvWorkload {
+    env: envs::Env,
+    start: envs::EnvState,
+    actions: Vec<Vec<f64>>,
+    ctrls: Vec<f64>,
+}
+
+impl EnvWorkload {
+    pub fn new(kind: envs::EnvKind, steps: usize) -> Result<Self, envs::EnvError> {
+        let mut env = envs::Env::new(kind)?;
+        env.set_schedule(envs::Schedule::Sampled(envs::suite::training(kind)));
+        env.reset(0)?;
+        let start = env.save_state();
+        let mut rng = StdRng::seed_from_u64(1);
+        let actions: Vec<Vec<f64>> = (0..steps)
+            .map(|_| {
+                (0..env.act_dim())
+                    .map(|_| rand::Rng::random_range(&mut rng, -1.0..1.0))
+                    .collect()
+            })
+            .collect();
+        let mut ctrls = Vec::with_capacity(steps * env.act_dim());
+        for a in &actions {
+            env.step(a)?;
+            ctrls.extend_from_slice(env.ctrl());
+        }
+        Ok(Self {
+            env,
+            start,
+            actions,
+            ctrls,
+        })
+    }
+
+    pub fn steps(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// The env path: every step returns observation, reward and info.
+    pub fn run_env(&mut self) -> f64 {
+        self.env.restore_state(&self.start);
+        let mut total = 0.0;
+        for a in &self.actions {
+            total += self.env.step(a).expect("the recorded trajectory replays").reward;
+        }
+        total
+    }
+
+    /// The bare loop on the same model.
+    pub fn run_raw(&mut self) -> f64 {
+        self.env.restore_state(&self.start);
+        self.env.raw_steps(&self.ctrls)
+    }
+}

@@ -8,7 +8,8 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use dynamics::meta::Order;
-use limber::bench::{self, MetaGradWorkload, ModelWorkload};
+use envs::EnvKind;
+use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
 
 #[derive(Parser)]
 #[command(name = "limber", version, about = "Model-based control that learns to adapt")]
@@ -22,6 +23,12 @@ enum Command {
     /// Measure a workload (one JSON line with --json).
     #[command(subcommand)]
     Bench(Bench),
+    /// The thesis test tasks (a)–(m): env, perturbation, schedule, relation to training.
+    Tasks {
+        /// Print a JSON list instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -53,6 +60,20 @@ enum Bench {
         #[command(flatten)]
         run: Run,
     },
+    /// Env steps per second against a bare mj_step loop on the same model and trajectory.
+    Env {
+        #[arg(long, default_value = "cheetah", value_parser = parse_env)]
+        env: EnvKind,
+        /// Steps per timed run.
+        #[arg(long, default_value_t = 2000)]
+        steps: usize,
+        #[command(flatten)]
+        run: Run,
+    },
+}
+
+fn parse_env(s: &str) -> Result<EnvKind, String> {
+    s.parse()
 }
 
 #[derive(Args)]
@@ -122,6 +143,50 @@ fn main() -> Result<()> {
                     "p50_ms": t.p50_ms, "p99_ms": t.p99_ms,
                 }),
             );
+        }
+        Command::Bench(Bench::Env { env, steps, run }) => {
+            let mut w = EnvWorkload::new(env, steps)?;
+            // Interleaved, so both see the same machine state.
+            let (mut env_ms, mut raw_ms) = (vec![], vec![]);
+            for _ in 0..run.repeats.max(1) {
+                env_ms.push(bench::time(1, 1, || {
+                    std::hint::black_box(w.run_env());
+                }));
+                raw_ms.push(bench::time(1, 1, || {
+                    std::hint::black_box(w.run_raw());
+                }));
+            }
+            let p50 = |t: &mut Vec<bench::Timing>| {
+                t.sort_by(|a, b| a.p50_ms.total_cmp(&b.p50_ms));
+                t[t.len() / 2].p50_ms
+            };
+            let (e, r) = (p50(&mut env_ms), p50(&mut raw_ms));
+            let per_s = |ms: f64| w.steps() as f64 / (ms * 1e-3);
+            report(
+                run.json,
+                serde_json::json!({
+                    "bench": "env", "env": env.name(), "steps": w.steps(),
+                    "env_steps_per_s": per_s(e), "raw_steps_per_s": per_s(r),
+                    "overhead": e / r - 1.0,
+                }),
+            );
+        }
+        Command::Tasks { json } => {
+            if json {
+                let tasks: Vec<_> = envs::suite::test_tasks()
+                    .into_iter()
+                    .map(|t| {
+                        serde_json::json!({
+                            "letter": t.id.to_string(), "env": t.env.name(), "perturbation": t.description,
+                            "schedule": t.schedule, "training_distribution": t.relation, "group": t.group,
+                            "horizon": t.horizon,
+                        })
+                    })
+                    .collect();
+                println!("{}", serde_json::Value::Array(tasks));
+            } else {
+                print!("{}", envs::suite::markdown());
+            }
         }
     }
     Ok(())
