@@ -32,22 +32,23 @@ fn layer<T: Float>(params: &Params<T>, w: usize) -> Layer<T> {
     }
 }
 
-/// A frozen MLP for batched forward passes.
-pub struct MlpInference<T: Float> {
+/// A frozen MLP: plain weight buffers, shared read-only between threads.
+pub struct MlpWeights<T: Float> {
     layers: Vec<Layer<T>>,
     inputs: usize,
     bias_transform: Vec<T>,
-    chunk_rows: usize,
     width: usize,
-    scratch: Vec<(Vec<T>, Vec<T>)>,
 }
 
-impl<T: Float> MlpInference<T> {
-    pub fn new(mlp: &Mlp, params: &Params<T>) -> Self {
-        Self::with_chunk_rows(mlp, params, DEFAULT_CHUNK_ROWS)
-    }
+/// One thread's activations for up to `rows` rows of an [`MlpWeights`] forward pass.
+pub struct MlpScratch<T> {
+    a: Vec<T>,
+    b: Vec<T>,
+    rows: usize,
+}
 
-    pub fn with_chunk_rows(mlp: &Mlp, params: &Params<T>, chunk_rows: usize) -> Self {
+impl<T: Float> MlpWeights<T> {
+    pub fn new(mlp: &Mlp, params: &Params<T>) -> Self {
         assert_eq!(
             params.len(),
             mlp.param_shapes().len(),
@@ -65,28 +66,89 @@ impl<T: Float> MlpInference<T> {
             layers,
             inputs: mlp.inputs,
             bias_transform,
-            chunk_rows: chunk_rows.max(1),
             width,
-            scratch: Vec::new(),
         }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.inputs
     }
 
     pub fn outputs(&self) -> usize {
         self.layers.last().map_or(0, |l| l.outputs)
     }
 
+    /// Multiply-adds per row (for GFLOP/s reports).
+    pub fn macs_per_row(&self) -> usize {
+        self.layers.iter().map(|l| l.inputs * l.outputs).sum()
+    }
+
+    /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
+    pub fn scratch(&self, rows: usize) -> MlpScratch<T> {
+        MlpScratch {
+            a: vec![T::zero(); rows * self.width],
+            b: vec![T::zero(); rows * self.width],
+            rows,
+        }
+    }
+
+    /// `out = mlp(x)` for at most `scratch.rows` rows, on this thread, without allocating.
+    pub fn forward_chunk(&self, scratch: &mut MlpScratch<T>, x: &[T], out: &mut [T]) {
+        let inputs = self.inputs;
+        let rows = x.len() / inputs.max(1);
+        assert!(rows <= scratch.rows, "MlpWeights::forward_chunk: {rows} rows, scratch holds {}", scratch.rows);
+        let bt = &self.bias_transform;
+        let width = inputs + bt.len();
+        let (a, b) = (&mut scratch.a, &mut scratch.b);
+        for (r, row) in x.chunks_exact(inputs).enumerate() {
+            a[r * width..r * width + inputs].copy_from_slice(row);
+            a[r * width + inputs..(r + 1) * width].copy_from_slice(bt);
+        }
+        let (mut src, mut dst) = (a, b);
+        for (i, l) in self.layers.iter().enumerate() {
+            let last = i + 1 == self.layers.len();
+            let y = if last { &mut out[..] } else { &mut dst[..rows * l.outputs] };
+            gemm(y, &src[..rows * l.inputs], &l.w, (rows, l.inputs, l.outputs), false, false, false);
+            bias_act(y, &l.b, !last);
+            std::mem::swap(&mut src, &mut dst);
+        }
+    }
+}
+
+/// A frozen MLP for batched forward passes over all cores.
+pub struct MlpInference<T: Float> {
+    weights: MlpWeights<T>,
+    chunk_rows: usize,
+    scratch: Vec<MlpScratch<T>>,
+}
+
+impl<T: Float> MlpInference<T> {
+    pub fn new(mlp: &Mlp, params: &Params<T>) -> Self {
+        Self::with_chunk_rows(mlp, params, DEFAULT_CHUNK_ROWS)
+    }
+
+    pub fn with_chunk_rows(mlp: &Mlp, params: &Params<T>, chunk_rows: usize) -> Self {
+        Self {
+            weights: MlpWeights::new(mlp, params),
+            chunk_rows: chunk_rows.max(1),
+            scratch: Vec::new(),
+        }
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.weights.outputs()
+    }
+
     /// Grows the scratch space to `rows` (the only place this path allocates).
     pub fn reserve(&mut self, rows: usize) {
-        let chunks = rows.div_ceil(self.chunk_rows);
-        let size = self.chunk_rows * self.width;
-        while self.scratch.len() < chunks {
-            self.scratch.push((vec![T::zero(); size], vec![T::zero(); size]));
+        while self.scratch.len() < rows.div_ceil(self.chunk_rows) {
+            self.scratch.push(self.weights.scratch(self.chunk_rows));
         }
     }
 
     /// `out = mlp(x)` for `x` of `rows × inputs` (row-major) into `out` of `rows × outputs`.
     pub fn forward(&mut self, x: &[T], out: &mut [T]) {
-        let (inputs, outputs) = (self.inputs, self.outputs());
+        let (inputs, outputs) = (self.weights.inputs, self.outputs());
         let rows = x.len() / inputs.max(1);
         assert_eq!(
             x.len(),
@@ -99,72 +161,150 @@ impl<T: Float> MlpInference<T> {
             "MlpInference::forward: output is not {rows} × {outputs}"
         );
         self.reserve(rows);
-        let (layers, bt, chunk) = (&self.layers, &self.bias_transform, self.chunk_rows);
+        let (weights, chunk) = (&self.weights, self.chunk_rows);
         x.par_chunks(chunk * inputs)
             .zip(out.par_chunks_mut(chunk * outputs))
             .zip(self.scratch.par_iter_mut())
-            .for_each(|((x, out), (a, b))| {
-                let rows = x.len() / inputs;
-                let width = inputs + bt.len();
-                for (r, row) in x.chunks_exact(inputs).enumerate() {
-                    a[r * width..r * width + inputs].copy_from_slice(row);
-                    a[r * width + inputs..(r + 1) * width].copy_from_slice(bt);
-                }
-                let (mut src, mut dst) = (a, b);
-                for (i, l) in layers.iter().enumerate() {
-                    let last = i + 1 == layers.len();
-                    let y = if last {
-                        &mut out[..]
-                    } else {
-                        &mut dst[..rows * l.outputs]
-                    };
-                    gemm(
-                        y,
-                        &src[..rows * l.inputs],
-                        &l.w,
-                        (rows, l.inputs, l.outputs),
-                        false,
-                        false,
-                        false,
-                    );
-                    bias_act(y, &l.b, !last);
-                    std::mem::swap(&mut src, &mut dst);
-                }
-            });
+            .for_each(|((x, out), s)| weights.forward_chunk(s, x, out));
     }
 }
 
-/// A frozen LSTM whose per-row state advances one step per call, for MPC over candidates.
-pub struct LstmInference<T: Float> {
+/// A frozen LSTM: weight buffers shared read-only between threads.
+pub struct LstmWeights<T: Float> {
     cells: Vec<Layer<T>>,
     head: Layer<T>,
     hidden: usize,
-    chunk_rows: usize,
-    rows: usize,
-    /// Per chunk: h and c for every layer, then scratch for [x, h] and the gates.
-    chunks: Vec<LstmChunk<T>>,
 }
 
-struct LstmChunk<T> {
+/// One thread's recurrent state (h and c per layer) and gate scratch for up to `rows` rows.
+pub struct LstmScratch<T> {
     h: Vec<Vec<T>>,
     c: Vec<Vec<T>>,
     xh: Vec<T>,
     z: Vec<T>,
+    rows: usize,
 }
 
-impl<T: Float> LstmInference<T> {
+impl<T: Float> LstmScratch<T> {
+    /// Row `r`'s state: (h, c), one `hidden`-vector per layer.
+    pub fn row_state(&self, r: usize, hidden: usize) -> (Vec<Vec<T>>, Vec<Vec<T>>) {
+        let pick = |v: &Vec<Vec<T>>| v.iter().map(|l| l[r * hidden..(r + 1) * hidden].to_vec()).collect();
+        (pick(&self.h), pick(&self.c))
+    }
+}
+
+impl<T: Float> LstmWeights<T> {
     pub fn new(lstm: &Lstm, params: &Params<T>) -> Self {
         assert_eq!(
             params.len(),
             lstm.param_shapes().len(),
             "LstmInference: parameters do not match the LSTM"
         );
-        let cells = (0..lstm.layers).map(|l| layer(params, 2 * l)).collect();
-        let head = layer(params, 2 * lstm.layers);
         Self {
-            cells,
-            head,
+            cells: (0..lstm.layers).map(|l| layer(params, 2 * l)).collect(),
+            head: layer(params, 2 * lstm.layers),
             hidden: lstm.hidden,
+        }
+    }
+
+    pub fn hidden(&self) -> usize {
+        self.hidden
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.cells[0].inputs - self.hidden
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.head.outputs
+    }
+
+    /// Multiply-adds per row and step (for GFLOP/s reports).
+    pub fn macs_per_row(&self) -> usize {
+        self.cells.iter().chain([&self.head]).map(|l| l.inputs * l.outputs).sum()
+    }
+
+    /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
+    pub fn scratch(&self, rows: usize) -> LstmScratch<T> {
+        let (hd, layers) = (self.hidden, self.cells.len());
+        let width = self.cells.iter().map(|l| l.inputs).max().unwrap_or(0);
+        LstmScratch {
+            h: vec![vec![T::zero(); rows * hd]; layers],
+            c: vec![vec![T::zero(); rows * hd]; layers],
+            xh: vec![T::zero(); rows * width],
+            z: vec![T::zero(); rows * 4 * hd],
+            rows,
+        }
+    }
+
+    /// Every row of `scratch` starts from the same state (`h`, `c`: one `hidden`-vector per
+    /// layer; empty for zeros).
+    pub fn reset_chunk(&self, scratch: &mut LstmScratch<T>, h: &[Vec<T>], c: &[Vec<T>]) {
+        let hd = self.hidden;
+        for l in 0..self.cells.len() {
+            for (state, init) in [(&mut scratch.h[l], h.get(l)), (&mut scratch.c[l], c.get(l))] {
+                match init {
+                    Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
+                    None => state.fill(T::zero()),
+                }
+            }
+        }
+    }
+
+    /// Advances the first `x.len() / inputs` rows by one input and writes the head's output,
+    /// on this thread, without allocating.
+    pub fn step_chunk(&self, st: &mut LstmScratch<T>, x: &[T], out: &mut [T]) {
+        let hd = self.hidden;
+        let n = x.len() / self.inputs();
+        assert!(n <= st.rows, "LstmWeights::step_chunk: {n} rows, scratch holds {}", st.rows);
+        for (l, cell) in self.cells.iter().enumerate() {
+            let input = cell.inputs - hd;
+            let width = cell.inputs;
+            for r in 0..n {
+                let dst = &mut st.xh[r * width..(r + 1) * width];
+                let src = if l == 0 {
+                    &x[r * input..(r + 1) * input]
+                } else {
+                    &st.h[l - 1][r * hd..(r + 1) * hd]
+                };
+                dst[..input].copy_from_slice(src);
+                dst[input..].copy_from_slice(&st.h[l][r * hd..(r + 1) * hd]);
+            }
+            let z = &mut st.z[..n * 4 * hd];
+            gemm(z, &st.xh[..n * width], &cell.w, (n, width, 4 * hd), false, false, false);
+            bias_act(z, &cell.b, false);
+            let (h, c) = (&mut st.h[l], &mut st.c[l]);
+            for r in 0..n {
+                let zr = &z[r * 4 * hd..(r + 1) * 4 * hd];
+                for j in 0..hd {
+                    let i = sigmoid(zr[j]);
+                    let f = sigmoid(zr[hd + j]);
+                    let g = zr[2 * hd + j].tanh();
+                    let o = sigmoid(zr[3 * hd + j]);
+                    let cj = f * c[r * hd + j] + i * g;
+                    c[r * hd + j] = cj;
+                    h[r * hd + j] = o * cj.tanh();
+                }
+            }
+        }
+        let top = &st.h[self.cells.len() - 1][..n * hd];
+        gemm(out, top, &self.head.w, (n, hd, self.head.outputs), false, false, false);
+        bias_act(out, &self.head.b, false);
+    }
+}
+
+/// A frozen LSTM whose per-row state advances one step per call, over all cores.
+pub struct LstmInference<T: Float> {
+    weights: LstmWeights<T>,
+    chunk_rows: usize,
+    rows: usize,
+    chunks: Vec<LstmScratch<T>>,
+}
+
+impl<T: Float> LstmInference<T> {
+    pub fn new(lstm: &Lstm, params: &Params<T>) -> Self {
+        Self {
+            weights: LstmWeights::new(lstm, params),
             chunk_rows: DEFAULT_CHUNK_ROWS,
             rows: 0,
             chunks: Vec::new(),
@@ -174,35 +314,19 @@ impl<T: Float> LstmInference<T> {
     /// Sets `rows` sequences, every one starting from the same state (`h`, `c`: one
     /// `hidden`-vector per layer; empty for zeros).
     pub fn reset(&mut self, rows: usize, h: &[Vec<T>], c: &[Vec<T>]) {
-        let (hd, layers) = (self.hidden, self.cells.len());
-        let n_chunks = rows.div_ceil(self.chunk_rows);
-        while self.chunks.len() < n_chunks {
-            let width = self.cells.iter().map(|l| l.inputs).max().unwrap_or(0);
-            self.chunks.push(LstmChunk {
-                h: vec![vec![T::zero(); self.chunk_rows * hd]; layers],
-                c: vec![vec![T::zero(); self.chunk_rows * hd]; layers],
-                xh: vec![T::zero(); self.chunk_rows * width],
-                z: vec![T::zero(); self.chunk_rows * 4 * hd],
-            });
+        while self.chunks.len() < rows.div_ceil(self.chunk_rows) {
+            self.chunks.push(self.weights.scratch(self.chunk_rows));
         }
         self.rows = rows;
-        for chunk in &mut self.chunks[..n_chunks] {
-            for l in 0..layers {
-                for (state, init) in [(&mut chunk.h[l], h.get(l)), (&mut chunk.c[l], c.get(l))] {
-                    match init {
-                        Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
-                        None => state.fill(T::zero()),
-                    }
-                }
-            }
+        for chunk in &mut self.chunks[..rows.div_ceil(self.chunk_rows)] {
+            self.weights.reset_chunk(chunk, h, c);
         }
     }
 
     /// Advances every row by one input (`rows × inputs`) and writes the head's output.
     pub fn step(&mut self, x: &[T], out: &mut [T]) {
-        let (hd, chunk_rows, rows) = (self.hidden, self.chunk_rows, self.rows);
-        let inputs = self.cells[0].inputs - hd;
-        let outputs = self.head.outputs;
+        let (chunk_rows, rows) = (self.chunk_rows, self.rows);
+        let (inputs, outputs) = (self.weights.inputs(), self.weights.outputs());
         assert_eq!(
             x.len(),
             rows * inputs,
@@ -213,46 +337,11 @@ impl<T: Float> LstmInference<T> {
             rows * outputs,
             "LstmInference::step: output is not {rows} × {outputs}"
         );
-        let (cells, head) = (&self.cells, &self.head);
+        let weights = &self.weights;
         x.par_chunks(chunk_rows * inputs)
             .zip(out.par_chunks_mut(chunk_rows * outputs))
             .zip(self.chunks.par_iter_mut())
-            .for_each(|((x, out), st)| {
-                let n = x.len() / inputs;
-                for (l, cell) in cells.iter().enumerate() {
-                    let input = cell.inputs - hd;
-                    let width = cell.inputs;
-                    for r in 0..n {
-                        let dst = &mut st.xh[r * width..(r + 1) * width];
-                        let src = if l == 0 {
-                            &x[r * input..(r + 1) * input]
-                        } else {
-                            &st.h[l - 1][r * hd..(r + 1) * hd]
-                        };
-                        dst[..input].copy_from_slice(src);
-                        dst[input..].copy_from_slice(&st.h[l][r * hd..(r + 1) * hd]);
-                    }
-                    let z = &mut st.z[..n * 4 * hd];
-                    gemm(z, &st.xh[..n * width], &cell.w, (n, width, 4 * hd), false, false, false);
-                    bias_act(z, &cell.b, false);
-                    let (h, c) = (&mut st.h[l], &mut st.c[l]);
-                    for r in 0..n {
-                        let zr = &z[r * 4 * hd..(r + 1) * 4 * hd];
-                        for j in 0..hd {
-                            let i = sigmoid(zr[j]);
-                            let f = sigmoid(zr[hd + j]);
-                            let g = zr[2 * hd + j].tanh();
-                            let o = sigmoid(zr[3 * hd + j]);
-                            let cj = f * c[r * hd + j] + i * g;
-                            c[r * hd + j] = cj;
-                            h[r * hd + j] = o * cj.tanh();
-                        }
-                    }
-                }
-                let top = &st.h[cells.len() - 1][..n * hd];
-                gemm(out, top, &head.w, (n, hd, outputs), false, false, false);
-                bias_act(out, &head.b, false);
-            });
+            .for_each(|((x, out), st)| weights.step_chunk(st, x, out));
     }
 }
 
