@@ -96,7 +96,11 @@ impl<T: Float> MlpWeights<T> {
     pub fn forward_chunk(&self, scratch: &mut MlpScratch<T>, x: &[T], out: &mut [T]) {
         let inputs = self.inputs;
         let rows = x.len() / inputs.max(1);
-        assert!(rows <= scratch.rows, "MlpWeights::forward_chunk: {rows} rows, scratch holds {}", scratch.rows);
+        assert!(
+            rows <= scratch.rows,
+            "MlpWeights::forward_chunk: {rows} rows, scratch holds {}",
+            scratch.rows
+        );
         let bt = &self.bias_transform;
         let width = inputs + bt.len();
         let (a, b) = (&mut scratch.a, &mut scratch.b);
@@ -107,8 +111,20 @@ impl<T: Float> MlpWeights<T> {
         let (mut src, mut dst) = (a, b);
         for (i, l) in self.layers.iter().enumerate() {
             let last = i + 1 == self.layers.len();
-            let y = if last { &mut out[..] } else { &mut dst[..rows * l.outputs] };
-            gemm(y, &src[..rows * l.inputs], &l.w, (rows, l.inputs, l.outputs), false, false, false);
+            let y = if last {
+                &mut out[..]
+            } else {
+                &mut dst[..rows * l.outputs]
+            };
+            gemm(
+                y,
+                &src[..rows * l.inputs],
+                &l.w,
+                (rows, l.inputs, l.outputs),
+                false,
+                false,
+                false,
+            );
             bias_act(y, &l.b, !last);
             std::mem::swap(&mut src, &mut dst);
         }
@@ -221,7 +237,11 @@ impl<T: Float> LstmWeights<T> {
 
     /// Multiply-adds per row and step (for GFLOP/s reports).
     pub fn macs_per_row(&self) -> usize {
-        self.cells.iter().chain([&self.head]).map(|l| l.inputs * l.outputs).sum()
+        self.cells
+            .iter()
+            .chain([&self.head])
+            .map(|l| l.inputs * l.outputs)
+            .sum()
     }
 
     /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
@@ -256,7 +276,11 @@ impl<T: Float> LstmWeights<T> {
     pub fn step_chunk(&self, st: &mut LstmScratch<T>, x: &[T], out: &mut [T]) {
         let hd = self.hidden;
         let n = x.len() / self.inputs();
-        assert!(n <= st.rows, "LstmWeights::step_chunk: {n} rows, scratch holds {}", st.rows);
+        assert!(
+            n <= st.rows,
+            "LstmWeights::step_chunk: {n} rows, scratch holds {}",
+            st.rows
+        );
         for (l, cell) in self.cells.iter().enumerate() {
             let input = cell.inputs - hd;
             let width = cell.inputs;

@@ -332,7 +332,10 @@ fn a_diverging_simulation_is_an_error_with_its_step() {
     env.reset(0).unwrap();
     let err = (0..1000).find_map(|_| env.step(&[1.0; 6]).err()).expect("diverges");
     let e = err.to_string();
-    assert!(e.contains("half_cheetah.xml diverged at step ") && e.contains("bad q"), "{e}");
+    assert!(
+        e.contains("half_cheetah.xml diverged at step ") && e.contains("bad q"),
+        "{e}"
+    );
     let e = env.step(&[0.0; 6]).unwrap_err().to_string();
     assert!(e.contains("reset"), "after divergence the env must be reset: {e}");
 }
