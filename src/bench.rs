@@ -187,3 +187,96 @@ impl EnvWorkload {
         self.env.raw_steps(&self.ctrls)
     }
 }
+
+/// The planner `limber bench mpc` runs, at an equal budget of candidate sequences per plan.
+pub enum PlannerKind {
+    RandomShooting,
+    Cem,
+    Icem,
+    Mppi,
+}
+
+impl std::str::FromStr for PlannerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "rs" => Self::RandomShooting,
+            "cem" => Self::Cem,
+            "icem" => Self::Icem,
+            "mppi" => Self::Mppi,
+            _ => return Err(format!("unknown planner '{s}' (one of: rs, cem, icem, mppi)")),
+        })
+    }
+}
+
+/// The peers' reward: forward progress s'[0] minus 0.05‖a‖².
+pub struct PeerReward {
+    obs: usize,
+    act: usize,
+}
+
+impl mpc::BatchReward for PeerReward {
+    fn reward(&self, _s: &[f32], a: &[f32], n: &[f32], out: &mut [f32]) {
+        for (r, o) in out.iter_mut().enumerate() {
+            let cost: f32 = a[r * self.act..(r + 1) * self.act].iter().map(|x| x * x).sum();
+            *o = n[r * self.obs] - 0.05 * cost;
+        }
+    }
+}
+
+/// One MPC plan from a fixed state with a peer-initialized model (`mpc_jax.py`'s work for
+/// random shooting), an MLP or an LSTM.
+pub struct MpcWorkload<D: mpc::BatchDynamics> {
+    model: D,
+    planner: Box<dyn mpc::Planner<D, PeerReward>>,
+    reward: PeerReward,
+    horizon: usize,
+}
+
+impl<D: mpc::BatchDynamics + 'static> MpcWorkload<D> {
+    pub fn new(model: D, planner: PlannerKind, candidates: usize, horizon: usize) -> Self {
+        let (obs, act) = (model.state_dim(), model.action_dim());
+        let planner: Box<dyn mpc::Planner<D, PeerReward>> = match planner {
+            PlannerKind::RandomShooting => Box::new(mpc::RandomShooting::new(candidates, horizon, act, 0)),
+            PlannerKind::Cem => Box::new(mpc::Cem::new(mpc::CemConfig::cem(candidates / 5, horizon, 5), act, 0)),
+            PlannerKind::Icem => {
+                // Population decays by γ per iteration; size the first so the total is the budget.
+                let cfg = mpc::CemConfig::icem(candidates, horizon, 5);
+                let scale = candidates as f64 / cfg.budget() as f64;
+                let cfg = mpc::CemConfig::icem((candidates as f64 * scale) as usize, horizon, 5);
+                Box::new(mpc::Cem::new(cfg, act, 0))
+            }
+            PlannerKind::Mppi => Box::new(mpc::Mppi::new(mpc::MppiConfig::new(candidates, horizon), act, 0)),
+        };
+        Self {
+            model,
+            planner,
+            reward: PeerReward { obs, act },
+            horizon,
+        }
+    }
+
+    /// One plan; returns the number of candidate sequences evaluated.
+    pub fn run(&mut self) -> usize {
+        let state = vec![0.0f32; self.reward.obs];
+        self.planner.plan(&self.model, &self.reward, &state).evaluated
+    }
+
+    /// Model FLOPs of a plan that evaluated `evaluated` sequences.
+    pub fn flops(&self, evaluated: usize) -> f64 {
+        self.model.flops_per_row() * (evaluated * self.horizon) as f64
+    }
+}
+
+/// The peers' MLP as a planning model: ŝ' = s + f(s, a), no scaling.
+pub fn peer_mlp_dynamics(obs: usize, act: usize, hidden: &[usize]) -> adapt::model::MlpDynamics {
+    let (mlp, params) = peer_mlp(obs, act, hidden, &mut StdRng::seed_from_u64(0));
+    adapt::model::MlpDynamics::new(&mlp, &params, adapt::model::Scaling::identity(obs, act))
+}
+
+/// An LSTM planning model (`layers` × `hidden`, Glorot weights), zero initial state.
+pub fn lstm_dynamics(obs: usize, act: usize, hidden: usize, layers: usize) -> adapt::model::LstmDynamics {
+    let lstm = dynamics::Lstm::new(obs + act, hidden, layers, obs);
+    let params = lstm.init::<f32>(&mut StdRng::seed_from_u64(0));
+    adapt::model::LstmDynamics::new(&lstm, &params, adapt::model::Scaling::identity(obs, act))
+}

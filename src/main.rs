@@ -60,6 +60,28 @@ enum Bench {
         #[command(flatten)]
         run: Run,
     },
+    /// One MPC plan with a peer-initialized model from a fixed state.
+    Mpc {
+        /// rs, cem, icem or mppi (all at the same budget of candidate sequences).
+        #[arg(long, default_value = "rs")]
+        planner: String,
+        /// Candidate sequences per plan (the budget).
+        #[arg(long, default_value_t = 2500)]
+        candidates: usize,
+        #[arg(long, default_value_t = 15)]
+        horizon: usize,
+        /// mlp (hidden layers from --hidden) or lstm (--lstm-hidden × --lstm-layers).
+        #[arg(long, default_value = "mlp")]
+        model: String,
+        #[arg(long, default_value_t = 256)]
+        lstm_hidden: usize,
+        #[arg(long, default_value_t = 2)]
+        lstm_layers: usize,
+        #[command(flatten)]
+        net: Net,
+        #[command(flatten)]
+        run: Run,
+    },
     /// Env steps per second against a bare mj_step loop on the same model and trajectory.
     Env {
         #[arg(long, default_value = "cheetah", value_parser = parse_env)]
@@ -143,6 +165,55 @@ fn main() -> Result<()> {
                     "p50_ms": t.p50_ms, "p99_ms": t.p99_ms,
                 }),
             );
+        }
+        Command::Bench(Bench::Mpc {
+            planner,
+            candidates,
+            horizon,
+            model,
+            lstm_hidden,
+            lstm_layers,
+            net,
+            run,
+        }) => {
+            let kind: bench::PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
+            let (obs, act) = (net.obs, net.act);
+            let report_mpc = |t: bench::Timing, flops: f64, evaluated: usize| {
+                report(
+                    run.json,
+                    serde_json::json!({
+                        "bench": "mpc", "planner": planner, "model": model, "candidates": candidates,
+                        "horizon": horizon, "hidden": if model == "lstm" { vec![lstm_hidden; lstm_layers] } else { net.hidden.clone() },
+                        "obs": obs, "act": act, "evaluated": evaluated, "threads": rayon::current_num_threads(),
+                        "p50_ms": t.p50_ms, "p99_ms": t.p99_ms, "gflops": flops / (t.p50_ms * 1e-3) / 1e9,
+                    }),
+                )
+            };
+            match model.as_str() {
+                "mlp" => {
+                    let mut w = bench::MpcWorkload::new(
+                        bench::peer_mlp_dynamics(obs, act, &net.hidden),
+                        kind,
+                        candidates,
+                        horizon,
+                    );
+                    let evaluated = w.run();
+                    let t = bench::time(2, run.repeats, || {
+                        w.run();
+                    });
+                    report_mpc(t, w.flops(evaluated), evaluated);
+                }
+                "lstm" => {
+                    let model = bench::lstm_dynamics(obs, act, lstm_hidden, lstm_layers);
+                    let mut w = bench::MpcWorkload::new(model, kind, candidates, horizon);
+                    let evaluated = w.run();
+                    let t = bench::time(2, run.repeats, || {
+                        w.run();
+                    });
+                    report_mpc(t, w.flops(evaluated), evaluated);
+                }
+                other => anyhow::bail!("unknown model '{other}' (one of: mlp, lstm)"),
+            }
         }
         Command::Bench(Bench::Env { env, steps, run }) => {
             let mut w = EnvWorkload::new(env, steps)?;

@@ -1,3 +1,5 @@
 //! Learning to adapt: the glue between `dynamics`, `envs` and `mpc`.
-//! Owns: transition datasets and windows, update rules (MB, MB+DE, GBAC, RBAC), meta-training,
-//! the closed-loop rollout and model-error diagnostics.
+//! Owns: learned models as planners see them, transition datasets and windows, update rules
+//! (MB, MB+DE, GBAC, RBAC), meta-training, the closed-loop rollout and model-error diagnostics.
+
+pub mod model;

@@ -303,11 +303,11 @@ impl<T: Float> LstmWeights<T> {
                 for j in 0..hd {
                     let i = sigmoid(zr[j]);
                     let f = sigmoid(zr[hd + j]);
-                    let g = zr[2 * hd + j].tanh();
+                    let g = zr[2 * hd + j].tanh_fast();
                     let o = sigmoid(zr[3 * hd + j]);
                     let cj = f * c[r * hd + j] + i * g;
                     c[r * hd + j] = cj;
-                    h[r * hd + j] = o * cj.tanh();
+                    h[r * hd + j] = o * cj.tanh_fast();
                 }
             }
         }
@@ -369,6 +369,8 @@ impl<T: Float> LstmInference<T> {
     }
 }
 
+/// σ(x) = (1 + tanh(x/2)) / 2, on the fast tanh.
 fn sigmoid<T: Float>(x: T) -> T {
-    T::one() / (T::one() + (-x).exp())
+    let half = T::c(0.5);
+    half + half * (half * x).tanh_fast()
 }

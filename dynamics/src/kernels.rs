@@ -92,3 +92,20 @@ pub fn bias_act<T: Float>(y: &mut [T], bias: &[T], relu: bool) {
         }
     }
 }
+
+/// tanh(x) as x·P(x²)/Q(x²), clamped to ±7.905 (Eigen's float approximation, within a few ulp of
+/// `f32::tanh`). Plain arithmetic, so gate loops vectorize; libm's tanh made the LSTM inference
+/// path 10× slower than its GEMMs.
+#[inline(always)]
+pub fn tanh_f32(x: f32) -> f32 {
+    let x = x.clamp(-7.905_311, 7.905_311);
+    let x2 = x * x;
+    let p = x2
+        * (x2
+            * (x2 * (x2 * (x2 * (x2 * -2.760_768_4e-16 + 2.000_188e-13) + -8.604_672e-11) + 5.122_297e-8)
+                + 1.485_722_4e-5)
+            + 6.372_619_3e-4)
+        + 4.893_524_6e-3;
+    let q = x2 * (x2 * (x2 * 1.198_258_4e-6 + 1.185_347_1e-4) + 2.268_434_6e-3) + 4.893_525e-3;
+    x * p / q
+}

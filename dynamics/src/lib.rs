@@ -44,6 +44,10 @@ pub trait Float:
     fn from_le_bytes(bytes: &[u8]) -> Self;
 
     fn extend_le_bytes(self, out: &mut Vec<u8>);
+
+    /// tanh for the tape-free inference path: a vectorizable rational approximation in f32
+    /// (see [`kernels::tanh_f32`]), exact `tanh` in f64.
+    fn tanh_fast(self) -> Self;
 }
 
 impl Float for f32 {
@@ -64,6 +68,10 @@ impl Float for f32 {
     fn extend_le_bytes(self, out: &mut Vec<u8>) {
         out.extend_from_slice(&self.to_le_bytes());
     }
+
+    fn tanh_fast(self) -> Self {
+        kernels::tanh_f32(self)
+    }
 }
 
 impl Float for f64 {
@@ -83,5 +91,9 @@ impl Float for f64 {
 
     fn extend_le_bytes(self, out: &mut Vec<u8>) {
         out.extend_from_slice(&self.to_le_bytes());
+    }
+
+    fn tanh_fast(self) -> Self {
+        self.tanh()
     }
 }

@@ -195,3 +195,20 @@ fn lstm_inference_equals_the_graph_steps() {
         assert!(diff < 1e-5, "differs by {diff}");
     }
 }
+
+#[test]
+fn fast_tanh_is_within_a_few_ulp() {
+    let mut worst = 0.0f32;
+    for i in -200_000..=200_000 {
+        let x = i as f32 * 1e-4;
+        let (fast, exact) = (dynamics::kernels::tanh_f32(x), x.tanh());
+        worst = worst.max((fast - exact).abs());
+        assert!(
+            (fast - exact).abs() <= 4.0 * f32::EPSILON * exact.abs().max(1e-3),
+            "tanh({x}): {fast} vs {exact}"
+        );
+    }
+    assert!(worst > 0.0, "an approximation, not a call to tanh");
+    assert_eq!(dynamics::kernels::tanh_f32(100.0), 1.0);
+    assert_eq!(dynamics::kernels::tanh_f32(-100.0), -1.0);
+}
