@@ -3,3 +3,4 @@
 //! (MB, MB+DE, GBAC, RBAC), meta-training, the closed-loop rollout and model-error diagnostics.
 
 pub mod model;
+pub mod oracle;

@@ -329,7 +329,8 @@ pub struct EnvState {
 }
 
 impl EnvState {
-    pub(crate) fn physics(&self) -> &[f64] {
+    /// MuJoCo's integration state.
+    pub fn physics(&self) -> &[f64] {
         &self.physics
     }
 }

@@ -13,4 +13,4 @@ pub mod suite;
 pub use env::{Env, EnvError, EnvKind, EnvState, Info, Step};
 pub use perturb::{Distribution, Perturbation, Schedule, Terrain};
 pub use reward::Reward;
-pub use rollout::TrueModel;
+pub use rollout::{TrueModel, TrueSim};

@@ -430,18 +430,29 @@ fn advance<M: ModelType>(data: &mut MjData<M>, ctrl: &[f64], frame_skip: usize) 
 /// the true dynamics (the oracle planner). Its model is fixed; perturbations edit a [`Sim`].
 pub struct SharedSim {
     data: MjData<Arc<MjModel>>,
+    model: Arc<MjModel>,
 }
 
 impl SharedSim {
     pub fn new(model: Arc<MjModel>) -> Self {
         Self {
-            data: MjData::new(model),
+            data: MjData::new(model.clone()),
+            model,
         }
     }
 
     pub fn restore(&mut self, state: &[f64]) {
         self.data.set_state(state, STATE).expect("state saved from this model");
         settle(&mut self.data);
+    }
+
+    pub fn save_into(&self, state: &mut [f64]) {
+        self.data.read_state_into(STATE, state);
+    }
+
+    /// Another simulation over the same shared model.
+    pub fn sibling(&self) -> Self {
+        Self::new(self.model.clone())
     }
 
     /// Physics steps with `ctrl`; `false` if MuJoCo reported that the state went bad.

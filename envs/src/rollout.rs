@@ -6,9 +6,17 @@ use crate::mujoco::SharedSim;
 use rayon::prelude::*;
 use std::sync::Mutex;
 
+/// One thread's simulation of a [`TrueModel`].
+pub struct TrueSim {
+    sim: SharedSim,
+    ctrl: Vec<f64>,
+    action: Vec<f64>,
+}
+
 /// The true model of an env as it is now (its perturbation, its disabled actions).
 pub struct TrueModel {
     workers: Vec<Mutex<(SharedSim, Vec<f64>)>>,
+    physics_len: usize,
     obs: ObsSpec,
     controls: Controls,
     frame_skip: usize,
@@ -26,6 +34,7 @@ impl TrueModel {
             .collect();
         Self {
             workers,
+            physics_len: env.save_state().physics().len(),
             obs: obs.clone(),
             controls: controls.clone(),
             frame_skip: env.frame_skip(),
@@ -35,6 +44,41 @@ impl TrueModel {
 
     pub fn obs_dim(&self) -> usize {
         self.obs.len()
+    }
+
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    /// Length of the physics state [`TrueModel::step`] carries.
+    pub fn physics_len(&self) -> usize {
+        self.physics_len
+    }
+
+    /// A simulation for one thread (allocates; make one per worker).
+    pub fn sim(&self) -> TrueSim {
+        let guard = self.workers[0].lock().expect("worker poisoned");
+        TrueSim {
+            sim: guard.0.sibling(),
+            ctrl: vec![0.0; guard.1.len()],
+            action: vec![0.0; self.act_dim],
+        }
+    }
+
+    /// One step from `physics` (updated in place) with an agent action, writing the observation.
+    /// `false` if the simulation diverged (the observation is then NaN).
+    pub fn step(&self, sim: &mut TrueSim, physics: &mut [f64], action: &[f32], obs: &mut [f64]) -> bool {
+        sim.sim.restore(physics);
+        sim.action.iter_mut().zip(action).for_each(|(d, &a)| *d = a as f64);
+        self.controls.write(&sim.action, &mut sim.ctrl);
+        let ok = sim.sim.step(&sim.ctrl, self.frame_skip);
+        if ok {
+            self.obs.fill(&sim.sim, obs);
+            sim.sim.save_into(physics);
+        } else {
+            obs.fill(f64::NAN);
+        }
+        ok
     }
 
     /// Rolls `n` action sequences (`actions`: n × horizon × act_dim, row-major) from `state`,
