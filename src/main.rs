@@ -5,11 +5,17 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+mod plots;
+mod run;
+mod runlog;
+
+use adapt::config::RuleKind;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use dynamics::meta::Order;
 use envs::EnvKind;
 use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
+use std::path::PathBuf;
 
 #[derive(Parser)]
 #[command(name = "limber", version, about = "Model-based control that learns to adapt")]
@@ -23,6 +29,60 @@ enum Command {
     /// Measure a workload (one JSON line with --json).
     #[command(subcommand)]
     Bench(Bench),
+    /// Meta-train a model (Algorithm 6) into a run folder; --resume continues a killed run.
+    Train {
+        /// quick (minutes here) or paper (thesis table B.1.5).
+        #[arg(long, default_value = "quick")]
+        preset: String,
+        /// A TOML config instead of a preset (same keys; an unknown key is an error).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, value_parser = parse_env)]
+        env: Option<EnvKind>,
+        /// mb, de or gbac.
+        #[arg(long, value_parser = parse_rule)]
+        rule: Option<RuleKind>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The run folder (default runs/train-ENV-RULE).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the run in --out after its last finished iteration.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// A closed-loop adaptive rollout (Algorithm 8) with its MCAP log, error plots and summary.
+    Rollout {
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// A test task letter (a–m); default: the checkpoint's env unperturbed.
+        #[arg(long)]
+        task: Option<char>,
+        /// Override the checkpoint's update rule (mb, de, gbac).
+        #[arg(long, value_parser = parse_rule)]
+        rule: Option<RuleKind>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        steps: Option<usize>,
+        #[arg(long, default_value = "runs/rollout")]
+        out: PathBuf,
+        /// Print one JSON line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Model-error histogram, error over time (PNG, SVG) and CSV of a rollout's run folder.
+    Errors { run: PathBuf },
+    /// The main job: the shipped GBAC cheetah, a joint disabled mid-way; log, plots, summary.
+    Demo {
+        #[arg(long, default_value = "runs/demo")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Last line: {"return", "pre_error_median", "post_error_median"}.
+        #[arg(long)]
+        json: bool,
+    },
     /// The thesis test tasks (a)–(m): env, perturbation, schedule, relation to training.
     Tasks {
         /// Print a JSON list instead of the Markdown table.
@@ -96,6 +156,36 @@ enum Bench {
 
 fn parse_env(s: &str) -> Result<EnvKind, String> {
     s.parse()
+}
+
+fn parse_rule(s: &str) -> Result<RuleKind, String> {
+    match s {
+        "mb" => Ok(RuleKind::Mb),
+        "de" => Ok(RuleKind::De),
+        "gbac" => Ok(RuleKind::Gbac),
+        _ => Err(format!("unknown rule '{s}' (one of: mb, de, gbac)")),
+    }
+}
+
+fn print_rollout(o: &run::RolloutOutcome, json: bool) {
+    let r = &o.rollout;
+    let (ret, pre, post) = (r.total_return, r.pre_error_median(), r.post_error_median());
+    for f in &o.files {
+        eprintln!("wrote {}", f.display());
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"return": ret, "pre_error_median": pre, "post_error_median": post})
+        );
+    } else {
+        println!(
+            "return {ret:.2}; median {}-step model error: pre-update {:.4}, post-update {:.4}",
+            r.error_horizon,
+            pre.unwrap_or(f64::NAN),
+            post.unwrap_or(f64::NAN)
+        );
+    }
 }
 
 #[derive(Args)]
@@ -242,6 +332,50 @@ fn main() -> Result<()> {
                 }),
             );
         }
+        Command::Train {
+            preset,
+            config,
+            env,
+            rule,
+            seed,
+            out,
+            resume,
+        } => {
+            let cfg = run::train_config(&preset, config.as_deref(), env, rule, seed)?;
+            let kind = serde_json::to_value(cfg.rule.kind)?;
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(format!("runs/train-{}-{}", cfg.env, kind.as_str().unwrap_or("rule")))
+            });
+            run::train(&cfg, &out, resume)?;
+        }
+        Command::Rollout {
+            checkpoint,
+            task,
+            rule,
+            seed,
+            steps,
+            out,
+            json,
+        } => {
+            let spec = run::RolloutSpec {
+                checkpoint,
+                task,
+                schedule: None,
+                rule,
+                seed,
+                steps,
+                out,
+            };
+            print_rollout(&run::rollout(&spec)?, json);
+        }
+        Command::Errors { run: dir } => {
+            let (pre, post, files) = run::errors(&dir)?;
+            for f in files {
+                println!("wrote {}", f.display());
+            }
+            println!("median model error: pre-update {pre:.4}, post-update {post:.4}");
+        }
+        Command::Demo { out, seed, json } => print_rollout(&run::demo(&out, seed)?, json),
         Command::Tasks { json } => {
             if json {
                 let tasks: Vec<_> = envs::suite::test_tasks()

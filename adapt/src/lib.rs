@@ -2,5 +2,10 @@
 //! Owns: learned models as planners see them, transition datasets and windows, update rules
 //! (MB, MB+DE, GBAC, RBAC), meta-training, the closed-loop rollout and model-error diagnostics.
 
+pub mod closed_loop;
+pub mod config;
+pub mod data;
+pub mod learner;
 pub mod model;
 pub mod oracle;
+pub mod train;

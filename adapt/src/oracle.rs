@@ -62,7 +62,8 @@ impl BatchDynamics for TrueDynamics {
     fn predict(&self, ws: &mut TrueWorkspace, _states: &[f32], actions: &[f32], next: &mut [f32]) {
         let (a, o, p) = (self.model.act_dim(), self.model.obs_dim(), self.start.len());
         for (r, (action, out)) in actions.chunks_exact(a).zip(next.chunks_exact_mut(o)).enumerate() {
-            self.model.step(&mut ws.sim, &mut ws.physics[r * p..(r + 1) * p], action, &mut ws.obs);
+            self.model
+                .step(&mut ws.sim, &mut ws.physics[r * p..(r + 1) * p], action, &mut ws.obs);
             out.iter_mut().zip(&ws.obs).for_each(|(d, &v)| *d = v as f32);
         }
     }

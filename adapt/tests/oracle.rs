@@ -38,7 +38,12 @@ fn mpc_with_the_true_model_runs_forward() {
     let mut total = 0.0;
     for _ in 0..60 {
         let state: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-        let action: Vec<f64> = planner.plan(&model, &batch, &state).action.iter().map(|&v| v as f64).collect();
+        let action: Vec<f64> = planner
+            .plan(&model, &batch, &state)
+            .action
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
         let step = env.step(&action).unwrap();
         total += step.info.reward_terms[0].1;
         obs = step.obs;

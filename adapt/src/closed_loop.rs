@@ -1,0 +1,212 @@
+//! The closed loop (Algorithm 8): at every step adapt from θ* on the newest M transitions
+//! (including the one just observed), plan with the adapted model, filter, act; record what
+//! happened, how long each part took, and the K-step model error before and after adaptation.
+
+use crate::config::RuleConfig;
+use crate::data::{Batch, Path};
+use crate::learner::Learner;
+use crate::model::MlpDynamics;
+use envs::{Env, EnvError};
+use mpc::{BatchDynamics, CommandFilter, Planner, RandomShooting};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::collections::VecDeque;
+use std::time::Instant;
+
+/// Settings of one closed-loop rollout.
+#[derive(Clone, Debug)]
+pub struct LoopConfig {
+    pub steps: usize,
+    pub candidates: usize,
+    pub horizon: usize,
+    /// Transitions the update rule adapts on (M).
+    pub window: usize,
+    /// K of the K-step model error (0: not computed, as in training rollouts).
+    pub error_horizon: usize,
+    pub seed: u64,
+}
+
+/// One control step.
+#[derive(Clone, Debug)]
+pub struct StepRecord {
+    pub t: usize,
+    pub obs: Vec<f64>,
+    pub action: Vec<f64>,
+    pub reward: f64,
+    pub reward_terms: Vec<(&'static str, f64)>,
+    /// K-step normalized error of θ* and of φ_t from s_t (filled in K steps later; `None` for
+    /// the last K steps).
+    pub pre_error: Option<f64>,
+    pub post_error: Option<f64>,
+    pub adapt_ms: f64,
+    pub plan_ms: f64,
+    pub env_ms: f64,
+    /// The perturbation that took effect at this step.
+    pub event: Option<String>,
+    /// Planner candidates whose prediction was not finite.
+    pub dropped: usize,
+}
+
+pub struct Rollout {
+    pub records: Vec<StepRecord>,
+    pub path: Path,
+    pub total_return: f64,
+    pub error_horizon: usize,
+}
+
+impl Rollout {
+    fn median(v: impl Iterator<Item = f64>) -> Option<f64> {
+        let mut v: Vec<f64> = v.collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        Some(v[v.len() / 2])
+    }
+
+    pub fn pre_error_median(&self) -> Option<f64> {
+        Self::median(self.records.iter().filter_map(|r| r.pre_error))
+    }
+
+    pub fn post_error_median(&self) -> Option<f64> {
+        Self::median(self.records.iter().filter_map(|r| r.post_error))
+    }
+
+    pub fn dropped(&self) -> usize {
+        self.records.iter().map(|r| r.dropped).sum()
+    }
+}
+
+/// The newest `m` transitions of `path` (fewer at the start of a rollout).
+fn recent(path: &Path, m: usize, obs: usize, act: usize) -> Batch {
+    let t = path.act.len() / act;
+    let start = t.saturating_sub(m);
+    Batch {
+        s: path.obs[start * obs..t * obs].to_vec(),
+        a: path.act[start * act..t * act].to_vec(),
+        next: path.obs[(start + 1) * obs..(t + 1) * obs].to_vec(),
+    }
+}
+
+/// mean over dims of ((ŝ_{t+K} − s_{t+K}) / σ_s)², rolling `model` open-loop from s_t with the
+/// executed actions.
+fn k_step_error(
+    model: &MlpDynamics,
+    ws: &mut <MlpDynamics as BatchDynamics>::Workspace,
+    path: &Path,
+    t: usize,
+    k: usize,
+    std: &[f64],
+) -> f64 {
+    let (o, a) = (model.state_dim(), model.action_dim());
+    let mut s: Vec<f32> = path.obs[t * o..(t + 1) * o].iter().map(|&v| v as f32).collect();
+    let mut next = vec![0.0f32; o];
+    for i in t..t + k {
+        let act: Vec<f32> = path.act[i * a..(i + 1) * a].iter().map(|&v| v as f32).collect();
+        model.predict(ws, &s, &act, &mut next);
+        std::mem::swap(&mut s, &mut next);
+    }
+    let target = &path.obs[(t + k) * o..(t + k + 1) * o];
+    s.iter()
+        .zip(target)
+        .zip(std)
+        .map(|((p, y), sd)| ((*p as f64 - y) / sd).powi(2))
+        .sum::<f64>()
+        / o as f64
+}
+
+/// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`.
+pub fn run(
+    learner: &Learner,
+    rule: &RuleConfig,
+    env: &mut Env,
+    cfg: &LoopConfig,
+    filter: &mut CommandFilter,
+    mut on_step: impl FnMut(usize),
+) -> Result<Rollout, EnvError> {
+    let (o, a) = (env.obs_dim(), env.act_dim());
+    let reward_fn = env.reward_fn();
+    let reward = move |s: &[f32], act: &[f32], n: &[f32], out: &mut [f32]| reward_fn.batch(s, act, n, out);
+    let mut planner = RandomShooting::new(cfg.candidates, cfg.horizon, a, cfg.seed);
+    let prior = learner.planning(&learner.params);
+    let mut ws = prior.workspace(1);
+    let k = cfg.error_horizon;
+    let mut models: VecDeque<MlpDynamics> = VecDeque::with_capacity(k + 1);
+    let mut path = Path {
+        obs: env.reset(cfg.seed)?,
+        act: vec![],
+    };
+    filter.reset();
+    let mut records: Vec<StepRecord> = Vec::with_capacity(cfg.steps);
+    let mut total = 0.0;
+    for t in 0..cfg.steps {
+        let clock = Instant::now();
+        let phi = learner.adapt(rule, &recent(&path, cfg.window, o, a));
+        let model = learner.planning(&phi);
+        let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
+        let clock = Instant::now();
+        let state: Vec<f32> = path.obs[t * o..(t + 1) * o].iter().map(|&v| v as f32).collect();
+        let plan = planner.plan(&model, &reward, &state);
+        let dropped = plan.dropped;
+        let command = filter.filter(plan.action).expect("actions in [-1, 1]").to_vec();
+        let plan_ms = clock.elapsed().as_secs_f64() * 1e3;
+        let clock = Instant::now();
+        let action: Vec<f64> = command.iter().map(|&v| v as f64).collect();
+        let step = env.step(&action)?;
+        let env_ms = clock.elapsed().as_secs_f64() * 1e3;
+        total += step.reward;
+        records.push(StepRecord {
+            t,
+            obs: path.obs[t * o..(t + 1) * o].to_vec(),
+            action: action.clone(),
+            reward: step.reward,
+            reward_terms: step.info.reward_terms,
+            pre_error: None,
+            post_error: None,
+            adapt_ms,
+            plan_ms,
+            env_ms,
+            event: step.info.event.map(|p| p.describe()),
+            dropped,
+        });
+        path.act.extend(&action);
+        path.obs.extend(&step.obs);
+        if k == 0 {
+            on_step(t);
+            continue;
+        }
+        if models.len() == k {
+            models.pop_front();
+        }
+        models.push_back(model);
+        if t + 1 >= k {
+            let first = t + 1 - k;
+            let std = &learner.norms.obs.std;
+            records[first].pre_error = Some(k_step_error(&prior, &mut ws, &path, first, k, std));
+            records[first].post_error = Some(k_step_error(&models[0], &mut ws, &path, first, k, std));
+        }
+        on_step(t);
+    }
+    Ok(Rollout {
+        records,
+        path,
+        total_return: total,
+        error_horizon: k,
+    })
+}
+
+/// A rollout of uniformly random actions in [-1, 1] (meta-training's iteration 0).
+pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<Path, EnvError> {
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed);
+    let mut path = Path {
+        obs: env.reset(seed)?,
+        act: vec![],
+    };
+    for _ in 0..steps {
+        let action: Vec<f64> = (0..env.act_dim()).map(|_| rng.random_range(-1.0..=1.0)).collect();
+        let step = env.step(&action)?;
+        path.act.extend(&action);
+        path.obs.extend(&step.obs);
+    }
+    Ok(path)
+}

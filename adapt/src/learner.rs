@@ -1,0 +1,260 @@
+//! The learned dynamics model and its training: an MLP on normalized (s, a) predicting the
+//! normalized Δs, fitted by plain regression (MB, MB+DE) or by GBAC's meta-objective, adapted
+//! online by the update rule, and saved as a safetensors checkpoint with everything needed to
+//! resume (normalizers, Adam moments, config).
+
+use crate::config::{Config, RuleConfig, RuleKind};
+use crate::data::{Batch, Dataset, Norms};
+use crate::model::{MlpDynamics, Scaling};
+use dynamics::checkpoint::{Checkpoint, CheckpointError};
+use dynamics::meta::{adapt, meta_gradient, Order, Window};
+use dynamics::optim::{clip_by_global_norm, Adam};
+use dynamics::{Mlp, Normalizer, Params, Tensor, Var};
+use envs::EnvKind;
+use rand::Rng;
+use std::path::Path;
+
+/// What a checkpoint must agree with to be loaded for a run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Architecture {
+    pub env: EnvKind,
+    pub obs: usize,
+    pub act: usize,
+    pub hidden: Vec<usize>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("checkpoint {path}: it is for {found}, this run needs {expected}")]
+    Mismatch {
+        path: String,
+        expected: String,
+        found: String,
+    },
+}
+
+pub struct Learner {
+    pub arch: Architecture,
+    pub mlp: Mlp,
+    pub params: Params<f32>,
+    pub norms: Norms,
+    pub adam: Adam<f32>,
+    /// The rule the model was trained for (and adapts with by default).
+    pub rule: RuleConfig,
+}
+
+/// Rows of normalized model inputs and targets.
+pub type Xy = (Var<f32>, Var<f32>);
+
+impl Learner {
+    pub fn new(arch: Architecture, rule: RuleConfig, lr: f32, rng: &mut impl Rng) -> Self {
+        let mlp = Mlp::new(arch.obs + arch.act, &arch.hidden, arch.obs);
+        let params = mlp.init(rng);
+        let id = |d| Normalizer::identity(d);
+        Self {
+            norms: Norms {
+                obs: id(arch.obs),
+                act: id(arch.act),
+                delta: id(arch.obs),
+            },
+            mlp,
+            params,
+            adam: Adam::new(lr),
+            rule,
+            arch,
+        }
+    }
+
+    /// Normalized inputs `[norm(s), norm(a)]` and targets `norm(s′ − s)`.
+    pub fn xy(&self, b: &Batch) -> Xy {
+        let (o, a) = (self.arch.obs, self.arch.act);
+        let rows = b.rows(o);
+        let n = &self.norms;
+        let x = Tensor::from_fn((rows, o + a), |r, c| {
+            let v = if c < o {
+                (b.s[r * o + c] - n.obs.mean[c]) / n.obs.std[c]
+            } else {
+                (b.a[r * a + c - o] - n.act.mean[c - o]) / n.act.std[c - o]
+            };
+            v as f32
+        });
+        let y = Tensor::from_fn((rows, o), |r, c| {
+            ((b.next[r * o + c] - b.s[r * o + c] - n.delta.mean[c]) / n.delta.std[c]) as f32
+        });
+        (Var::constant(x), Var::constant(y))
+    }
+
+    pub fn loss(&self, params: &[Var<f32>], (x, y): &Xy) -> Var<f32> {
+        self.mlp.forward(params, x).mse(y)
+    }
+
+    /// One round of fitting on the aggregate (Algorithm 6's inner loop), with statistics over
+    /// all of it. Returns the mean training loss of the last epoch (post-update loss for GBAC).
+    pub fn fit(&mut self, data: &Dataset, cfg: &Config, rng: &mut impl Rng) -> f32 {
+        self.norms = data.norms();
+        let t = &cfg.train;
+        let mut last = f32::NAN;
+        for _ in 0..t.epochs {
+            let (mut sum, mut n) = (0.0, 0);
+            match self.rule.kind {
+                RuleKind::Gbac => {
+                    for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
+                        let windows: Vec<Window<f32>> = (0..t.meta_batch)
+                            .filter_map(|_| data.window(t.m, t.k, rng))
+                            .map(|(past, future)| Window {
+                                past: self.xy(&past),
+                                future: self.xy(&future),
+                            })
+                            .collect();
+                        let (mut g, l) = meta_gradient(
+                            &self.params,
+                            &windows,
+                            self.rule.steps,
+                            self.rule.alpha,
+                            self.rule.order,
+                            |p, xy| self.loss(p, xy),
+                        );
+                        self.step(&mut g);
+                        sum += l;
+                        n += 1;
+                    }
+                }
+                RuleKind::Mb | RuleKind::De => {
+                    for _ in 0..(data.transitions() / t.batch).max(1) {
+                        let xy = self.xy(&data.sample(t.batch, rng));
+                        let l = self.loss(&self.params.vars, &xy);
+                        let mut g: Vec<Tensor<f32>> = dynamics::grad(&l, &self.params.vars, false)
+                            .into_iter()
+                            .map(|g| g.value().clone())
+                            .collect();
+                        self.step(&mut g);
+                        sum += l.item();
+                        n += 1;
+                    }
+                }
+            }
+            last = sum / n.max(1) as f32;
+        }
+        last
+    }
+
+    fn step(&mut self, grads: &mut [Tensor<f32>]) {
+        clip_by_global_norm(grads, 10.0);
+        self.adam.step(&mut self.params, grads);
+    }
+
+    /// φ from θ* on the newest transitions (Algorithm 8): none for MB, `steps` gradient steps of
+    /// size α for MB+DE and GBAC.
+    pub fn adapt(&self, rule: &RuleConfig, recent: &Batch) -> Params<f32> {
+        if rule.kind == RuleKind::Mb || recent.s.is_empty() {
+            return self.params.clone();
+        }
+        let xy = self.xy(recent);
+        // First order: the inner gradients are not differentiated again at test time.
+        let phi = adapt(&self.params.vars, rule.steps, rule.alpha, Order::First, |p| {
+            self.loss(p, &xy)
+        });
+        self.params.with_values(phi.iter().map(|v| v.value().clone()).collect())
+    }
+
+    /// The planning model for parameters `params` (θ* or an adapted φ).
+    pub fn planning(&self, params: &Params<f32>) -> MlpDynamics {
+        MlpDynamics::new(
+            &self.mlp,
+            params,
+            Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta),
+        )
+    }
+
+    /// Writes the checkpoint (atomically): parameters, Adam moments, normalizers, architecture,
+    /// rule, the run's config and `extra` metadata.
+    pub fn save(&self, path: &Path, cfg: &Config, extra: &[(&str, serde_json::Value)]) -> Result<(), CheckpointError> {
+        let moments = self
+            .adam
+            .m
+            .iter()
+            .zip(&self.adam.v)
+            .enumerate()
+            .flat_map(|(i, (m, v))| {
+                let shape = self.params.vars[i].shape();
+                [
+                    (
+                        format!("adam/m/{}", self.params.names[i]),
+                        Tensor::from_vec(m.clone(), shape),
+                    ),
+                    (
+                        format!("adam/v/{}", self.params.names[i]),
+                        Tensor::from_vec(v.clone(), shape),
+                    ),
+                ]
+            });
+        let named = Params::new(
+            self.params
+                .names
+                .iter()
+                .map(|n| format!("model/{n}"))
+                .zip(self.params.values())
+                .collect(),
+        );
+        let mut ck = Checkpoint::new(&named)
+            .with_tensors(moments.collect::<Vec<_>>())
+            .with_meta("architecture", &self.arch)
+            .with_meta("norms", &self.norms)
+            .with_meta("rule", &self.rule)
+            .with_meta("adam_t", &self.adam.t)
+            .with_meta("config", cfg);
+        for (k, v) in extra {
+            ck = ck.with_meta(k, v);
+        }
+        ck.save(path)
+    }
+
+    /// Loads a checkpoint, refusing one for another env or architecture with a message naming
+    /// the mismatch (or the tensor whose shape differs).
+    pub fn load(path: &Path, expect: Option<&Architecture>) -> Result<(Self, Checkpoint<f32>), LearnerError> {
+        let ck = Checkpoint::<f32>::load(path)?;
+        let arch: Architecture = ck.meta("architecture")?;
+        if let Some(e) = expect {
+            if e != &arch {
+                return Err(LearnerError::Mismatch {
+                    path: path.display().to_string(),
+                    expected: describe(e),
+                    found: describe(&arch),
+                });
+            }
+        }
+        let mlp = Mlp::new(arch.obs + arch.act, &arch.hidden, arch.obs);
+        let params = ck.params(&mlp.param_shapes(), "model/")?;
+        let mut adam = Adam::new(ck.meta::<Config>("config")?.train.lr);
+        adam.t = ck.meta("adam_t")?;
+        if adam.t > 0 {
+            for name in &params.names {
+                let get = |k: &str| {
+                    ck.tensor(&format!("adam/{k}/{name}"))
+                        .map(|t| t.to_vec())
+                        .ok_or_else(|| CheckpointError::Missing {
+                            path: path.to_path_buf(),
+                            name: format!("adam/{k}/{name}"),
+                        })
+                };
+                adam.m.push(get("m")?);
+                adam.v.push(get("v")?);
+            }
+        }
+        let learner = Self {
+            norms: ck.meta("norms")?,
+            rule: ck.meta("rule")?,
+            mlp,
+            params,
+            adam,
+            arch,
+        };
+        Ok((learner, ck))
+    }
+}
+
+fn describe(a: &Architecture) -> String {
+    format!("env {} with obs {}, act {}, hidden {:?}", a.env, a.obs, a.act, a.hidden)
+}

@@ -1,0 +1,122 @@
+//! Learning to adapt end to end, at small size: meta-training, the closed loop, model errors,
+//! checkpoints and resume, bad input.
+
+use adapt::closed_loop::{run, LoopConfig};
+use adapt::config::{Config, RuleKind};
+use adapt::learner::Learner;
+use adapt::train::{train, CHECKPOINT};
+use envs::{suite, Env, EnvKind, Perturbation, Schedule};
+use mpc::CommandFilter;
+use std::path::PathBuf;
+
+fn small(env: EnvKind) -> Config {
+    let mut cfg = Config::from_toml(include_str!("small.toml"), "small.toml").unwrap();
+    cfg.env = env;
+    cfg
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("limber-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn trained(env: EnvKind, name: &str) -> (Learner, Config) {
+    let cfg = small(env);
+    let learner = train(&cfg, &dir(name), false, &mut |_, _, _| {}, |_| {}).unwrap();
+    (learner, cfg)
+}
+
+fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f64, f64, f64) {
+    let mut env = Env::new(cfg.env).unwrap();
+    env.set_schedule(schedule);
+    let loop_cfg = LoopConfig {
+        steps: cfg.eval.steps,
+        candidates: cfg.mpc.candidates,
+        horizon: cfg.mpc.horizon,
+        window: cfg.train.m,
+        error_horizon: cfg.eval.error_horizon,
+        seed,
+    };
+    let mut filter = CommandFilter::pass_through(env.act_dim());
+    let r = run(learner, &learner.rule, &mut env, &loop_cfg, &mut filter, |_| {}).unwrap();
+    assert_eq!(
+        r.records.iter().filter(|s| s.post_error.is_some()).count(),
+        cfg.eval.steps + 1 - cfg.eval.error_horizon
+    );
+    (
+        r.pre_error_median().unwrap(),
+        r.post_error_median().unwrap(),
+        r.total_return,
+    )
+}
+
+#[test]
+fn gbac_adaptation_lowers_the_model_error_on_a_disabled_joint_cheetah() {
+    let (learner, cfg) = trained(EnvKind::Cheetah, "cheetah");
+    let (pre, post, _) = medians(&learner, &cfg, suite::test_task('a').unwrap().schedule, 1);
+    assert!(post < pre, "post-update median {post} is not below pre-update {pre}");
+}
+
+#[test]
+fn gbac_adaptation_lowers_the_model_error_under_an_object_force() {
+    let (learner, cfg) = trained(EnvKind::Arm, "arm");
+    let (pre, post, _) = medians(&learner, &cfg, Schedule::Fixed(Perturbation::ObjectForce { g: 1.5 }), 1);
+    assert!(post < pre, "post-update median {post} is not below pre-update {pre}");
+}
+
+#[test]
+fn a_resumed_run_equals_an_uninterrupted_one() {
+    let mut cfg = small(EnvKind::Cheetah);
+    cfg.train.iterations = 2;
+    let d = dir("resume");
+    train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    cfg.train.iterations = 3;
+    let resumed = train(&cfg, &d, true, &mut |_, _, _| {}, |r| {
+        assert_eq!(r.iteration, 2, "only the missing iteration runs")
+    })
+    .unwrap();
+    let whole = train(&cfg, &dir("whole"), false, &mut |_, _, _| {}, |_| {}).unwrap();
+    assert_eq!(resumed.params.values(), whole.params.values());
+    assert_eq!(resumed.adam.t, whole.adam.t);
+}
+
+#[test]
+fn a_checkpoint_for_another_env_or_architecture_is_refused_by_name() {
+    let mut cfg = small(EnvKind::Cheetah);
+    cfg.train.iterations = 1;
+    let d = dir("mismatch");
+    let learner = train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let mut other = learner.arch.clone();
+    other.env = EnvKind::Ant;
+    let e = Learner::load(&d.join(CHECKPOINT), Some(&other))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("env cheetah") && e.contains("env ant") && e.contains(CHECKPOINT),
+        "{e}"
+    );
+    // Edit the architecture record to claim a wider net: the tensor that disagrees is named.
+    let mut ck = dynamics::Checkpoint::<f32>::load(d.join(CHECKPOINT)).unwrap();
+    let mut arch = learner.arch.clone();
+    arch.hidden = vec![64, 80];
+    ck = ck.with_meta("architecture", &arch);
+    ck.save(d.join("edited.safetensors")).unwrap();
+    let e = Learner::load(&d.join("edited.safetensors"), None)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("model/") && e.contains("shape"), "{e}");
+}
+
+#[test]
+fn an_unknown_config_key_is_an_error_naming_it() {
+    let text = include_str!("small.toml").replace("epochs = 20", "epocs = 20");
+    let e = Config::from_toml(&text, "my.toml").err().unwrap().to_string();
+    assert!(e.contains("my.toml") && e.contains("epocs"), "{e}");
+    let e = Config::preset("fast").err().unwrap().to_string();
+    assert!(e.contains("fast") && e.contains("quick"), "{e}");
+    assert_eq!(Config::preset("quick").unwrap().rule.kind, RuleKind::Gbac);
+    assert_eq!(Config::preset("paper").unwrap().model.hidden, vec![512, 512, 512]);
+}
