@@ -22,6 +22,18 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("plotting: {e:?}")
 }
 
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)
+}
+
 /// Histogram of log10(error), pre- and post-update, overlaid.
 fn histogram<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow]) -> Result<()> {
     let logs = |f: fn(&ErrorRow) -> f64| rows.iter().map(f).map(|e| e.max(1e-12).log10()).collect::<Vec<_>>();
@@ -71,14 +83,7 @@ fn histogram<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow
             .label(name)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.mix(0.6).filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// Both errors over the rollout, with the perturbation events marked.
@@ -128,14 +133,7 @@ fn over_time<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow
             ))
             .map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// Writes `errors.csv`, `errors_histogram.{png,svg}` and `errors_over_time.{png,svg}` into `dir`.
