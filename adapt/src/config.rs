@@ -45,6 +45,9 @@ pub struct RuleConfig {
     pub steps: usize,
     pub alpha: f32,
     pub order: Order,
+    /// GBAC: learn a step size per parameter entry (the thesis' ψ, Meta-SGD style), starting at α.
+    #[serde(default)]
+    pub learn_step_sizes: bool,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -39,6 +39,8 @@ pub struct Learner {
     pub arch: Architecture,
     pub mlp: Mlp,
     pub params: Params<f32>,
+    /// Learned per-parameter inner step sizes ψ (GBAC with `learn_step_sizes`), and their Adam.
+    pub psi: Option<(Params<f32>, Adam<f32>)>,
     pub norms: Norms,
     pub adam: Adam<f32>,
     /// The rule the model was trained for (and adapts with by default).
@@ -51,9 +53,12 @@ pub type Xy = (Var<f32>, Var<f32>);
 impl Learner {
     pub fn new(arch: Architecture, rule: RuleConfig, lr: f32, rng: &mut impl Rng) -> Self {
         let mlp = Mlp::new(arch.obs + arch.act, &arch.hidden, arch.obs);
-        let params = mlp.init(rng);
+        let params: Params<f32> = mlp.init(rng);
         let id = |d| Normalizer::identity(d);
+        let learn = rule.kind == RuleKind::Gbac && rule.learn_step_sizes;
+        let psi = learn.then(|| (step_sizes(&params, rule.alpha), Adam::new(lr)));
         Self {
+            psi,
             norms: Norms {
                 obs: id(arch.obs),
                 act: id(arch.act),
@@ -108,15 +113,25 @@ impl Learner {
                                 future: self.xy(&future),
                             })
                             .collect();
-                        let (mut g, l) = meta_gradient(
-                            &self.params,
-                            &windows,
-                            self.rule.steps,
-                            self.rule.alpha,
-                            self.rule.order,
-                            |p, xy| self.loss(p, xy),
-                        );
-                        self.step(&mut g);
+                        let l = if self.psi.is_some() {
+                            let (mut g, mut gp, l) = self.meta_gradient_psi(&windows);
+                            self.step(&mut g);
+                            let (psi, adam) = self.psi.as_mut().expect("checked");
+                            clip_by_global_norm(&mut gp, 10.0);
+                            adam.step(psi, &gp);
+                            l
+                        } else {
+                            let (mut g, l) = meta_gradient(
+                                &self.params,
+                                &windows,
+                                self.rule.steps,
+                                self.rule.alpha,
+                                self.rule.order,
+                                |p, xy| self.loss(p, xy),
+                            );
+                            self.step(&mut g);
+                            l
+                        };
                         sum += l;
                         n += 1;
                     }
@@ -140,6 +155,45 @@ impl Learner {
         last
     }
 
+    /// φ = θ − ψ ⊙ ∇L_past(θ), repeated `rule.steps` times; on the graph when `create_graph`.
+    fn inner_psi(&self, psi: &Params<f32>, past: &Xy, create_graph: bool) -> Vec<Var<f32>> {
+        let mut phi = self.params.vars.clone();
+        for _ in 0..self.rule.steps {
+            let g = dynamics::grad(&self.loss(&phi, past), &phi, create_graph);
+            phi = phi
+                .iter()
+                .zip(&g)
+                .zip(&psi.vars)
+                .map(|((p, g), s)| p.sub(&s.mul(g)))
+                .collect();
+        }
+        phi
+    }
+
+    /// The meta-gradient with respect to θ and ψ, averaged over windows (in parallel, summed in
+    /// window order so results are deterministic).
+    fn meta_gradient_psi(&self, windows: &[Window<f32>]) -> (Vec<Tensor<f32>>, Vec<Tensor<f32>>, f32) {
+        use rayon::prelude::*;
+        let (psi, _) = self.psi.as_ref().expect("learned step sizes");
+        let per: Vec<(Vec<Tensor<f32>>, f32)> = windows
+            .par_iter()
+            .map(|w| {
+                let phi = self.inner_psi(psi, &w.past, self.rule.order == Order::Second);
+                let l = self.loss(&phi, &w.future);
+                let wrt: Vec<Var<f32>> = self.params.vars.iter().chain(&psi.vars).cloned().collect();
+                let g = dynamics::grad(&l, &wrt, false)
+                    .into_iter()
+                    .map(|g| g.value().clone())
+                    .collect();
+                (g, l.item())
+            })
+            .collect();
+        let loss = per.iter().map(|(_, l)| l).sum::<f32>() / per.len().max(1) as f32;
+        let mut mean = dynamics::meta::mean_of(&per.into_iter().map(|(g, _)| g).collect::<Vec<_>>());
+        let gp = mean.split_off(self.params.len());
+        (mean, gp, loss)
+    }
+
     fn step(&mut self, grads: &mut [Tensor<f32>]) {
         clip_by_global_norm(grads, 10.0);
         self.adam.step(&mut self.params, grads);
@@ -153,9 +207,12 @@ impl Learner {
         }
         let xy = self.xy(recent);
         // First order: the inner gradients are not differentiated again at test time.
-        let phi = adapt(&self.params.vars, rule.steps, rule.alpha, Order::First, |p| {
-            self.loss(p, &xy)
-        });
+        let phi = match &self.psi {
+            Some((psi, _)) if rule.kind == RuleKind::Gbac => self.inner_psi(psi, &xy, false),
+            _ => adapt(&self.params.vars, rule.steps, rule.alpha, Order::First, |p| {
+                self.loss(p, &xy)
+            }),
+        };
         self.params.with_values(phi.iter().map(|v| v.value().clone()).collect())
     }
 
@@ -198,8 +255,27 @@ impl Learner {
                 .zip(self.params.values())
                 .collect(),
         );
+        let psi: Vec<(String, Tensor<f32>)> = match &self.psi {
+            Some((psi, adam)) => psi
+                .names
+                .iter()
+                .enumerate()
+                .flat_map(|(i, n)| {
+                    let shape = psi.vars[i].shape();
+                    let mut t = vec![(format!("psi/{n}"), psi.vars[i].value().clone())];
+                    if adam.t > 0 {
+                        t.push((format!("adam_psi/m/{n}"), Tensor::from_vec(adam.m[i].clone(), shape)));
+                        t.push((format!("adam_psi/v/{n}"), Tensor::from_vec(adam.v[i].clone(), shape)));
+                    }
+                    t
+                })
+                .collect(),
+            None => vec![],
+        };
         let mut ck = Checkpoint::new(&named)
             .with_tensors(moments.collect::<Vec<_>>())
+            .with_tensors(psi)
+            .with_meta("adam_psi_t", &self.psi.as_ref().map_or(0, |(_, a)| a.t))
             .with_meta("architecture", &self.arch)
             .with_meta("norms", &self.norms)
             .with_meta("rule", &self.rule)
@@ -227,25 +303,38 @@ impl Learner {
         }
         let mlp = Mlp::new(arch.obs + arch.act, &arch.hidden, arch.obs);
         let params = ck.params(&mlp.param_shapes(), "model/")?;
-        let mut adam = Adam::new(ck.meta::<Config>("config")?.train.lr);
-        adam.t = ck.meta("adam_t")?;
-        if adam.t > 0 {
-            for name in &params.names {
-                let get = |k: &str| {
-                    ck.tensor(&format!("adam/{k}/{name}"))
-                        .map(|t| t.to_vec())
-                        .ok_or_else(|| CheckpointError::Missing {
-                            path: path.to_path_buf(),
-                            name: format!("adam/{k}/{name}"),
-                        })
-                };
-                adam.m.push(get("m")?);
-                adam.v.push(get("v")?);
+        let lr = ck.meta::<Config>("config")?.train.lr;
+        let get = |name: String| {
+            ck.tensor(&name)
+                .map(|t| t.to_vec())
+                .ok_or_else(|| CheckpointError::Missing {
+                    path: path.to_path_buf(),
+                    name,
+                })
+        };
+        let adam_from = |prefix: &str, t: u64| -> Result<Adam<f32>, CheckpointError> {
+            let mut adam = Adam::new(lr);
+            adam.t = t;
+            if t > 0 {
+                for name in &params.names {
+                    adam.m.push(get(format!("{prefix}/m/{name}"))?);
+                    adam.v.push(get(format!("{prefix}/v/{name}"))?);
+                }
             }
-        }
+            Ok(adam)
+        };
+        let adam = adam_from("adam", ck.meta("adam_t")?)?;
+        let rule: RuleConfig = ck.meta("rule")?;
+        let psi = if rule.kind == RuleKind::Gbac && rule.learn_step_sizes {
+            let psi = ck.params(&mlp.param_shapes(), "psi/")?;
+            Some((psi, adam_from("adam_psi", ck.meta("adam_psi_t")?)?))
+        } else {
+            None
+        };
         let learner = Self {
+            psi,
             norms: ck.meta("norms")?,
-            rule: ck.meta("rule")?,
+            rule,
             mlp,
             params,
             adam,
@@ -253,6 +342,18 @@ impl Learner {
         };
         Ok((learner, ck))
     }
+}
+
+/// ψ initialized to α everywhere.
+fn step_sizes(params: &Params<f32>, alpha: f32) -> Params<f32> {
+    Params::new(
+        params
+            .names
+            .iter()
+            .zip(&params.vars)
+            .map(|(n, v)| (n.clone(), Tensor::from_vec(vec![alpha; v.value().len()], v.shape())))
+            .collect(),
+    )
 }
 
 fn describe(a: &Architecture) -> String {

@@ -120,3 +120,23 @@ fn an_unknown_config_key_is_an_error_naming_it() {
     assert_eq!(Config::preset("quick").unwrap().rule.kind, RuleKind::Gbac);
     assert_eq!(Config::preset("paper").unwrap().model.hidden, vec![512, 512, 512]);
 }
+
+#[test]
+fn learned_step_sizes_are_trained_saved_and_used() {
+    let mut cfg = small(EnvKind::Cheetah);
+    cfg.rule.learn_step_sizes = true;
+    let d = dir("psi");
+    let learner = train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let (psi, adam) = learner.psi.as_ref().expect("ψ is learned");
+    let moved = psi
+        .vars
+        .iter()
+        .flat_map(|v| v.value().to_vec())
+        .filter(|&s| (s - cfg.rule.alpha).abs() > 1e-4)
+        .count();
+    assert!(moved > 1000 && adam.t > 0, "ψ moved away from α in {moved} entries");
+    let (loaded, _) = Learner::load(&d.join(CHECKPOINT), Some(&learner.arch)).unwrap();
+    assert_eq!(loaded.psi.as_ref().unwrap().0.values(), psi.values());
+    let (pre, post, _) = medians(&loaded, &cfg, suite::test_task('a').unwrap().schedule, 1);
+    assert!(post < pre, "post-update median {post} is not below pre-update {pre}");
+}
