@@ -39,7 +39,7 @@ enum Command {
         config: Option<PathBuf>,
         #[arg(long, value_parser = parse_env)]
         env: Option<EnvKind>,
-        /// mb, de or gbac.
+        /// mb, de, gbac or rbac.
         #[arg(long, value_parser = parse_rule)]
         rule: Option<RuleKind>,
         #[arg(long)]
@@ -163,7 +163,8 @@ fn parse_rule(s: &str) -> Result<RuleKind, String> {
         "mb" => Ok(RuleKind::Mb),
         "de" => Ok(RuleKind::De),
         "gbac" => Ok(RuleKind::Gbac),
-        _ => Err(format!("unknown rule '{s}' (one of: mb, de, gbac)")),
+        "rbac" => Ok(RuleKind::Rbac),
+        _ => Err(format!("unknown rule '{s}' (one of: mb, de, gbac, rbac)")),
     }
 }
 

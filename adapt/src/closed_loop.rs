@@ -5,7 +5,7 @@
 use crate::config::RuleConfig;
 use crate::data::{Batch, Path};
 use crate::learner::Learner;
-use crate::model::MlpDynamics;
+use crate::model::{Planning, PlanningWorkspace};
 use envs::{Env, EnvError};
 use mpc::{BatchDynamics, CommandFilter, Planner, RandomShooting};
 use rand::rngs::StdRng;
@@ -90,14 +90,8 @@ fn recent(path: &Path, m: usize, obs: usize, act: usize) -> Batch {
 
 /// mean over dims of ((ŝ_{t+K} − s_{t+K}) / σ_s)², rolling `model` open-loop from s_t with the
 /// executed actions.
-fn k_step_error(
-    model: &MlpDynamics,
-    ws: &mut <MlpDynamics as BatchDynamics>::Workspace,
-    path: &Path,
-    t: usize,
-    k: usize,
-    std: &[f64],
-) -> f64 {
+fn k_step_error(model: &Planning, ws: &mut PlanningWorkspace, path: &Path, t: usize, k: usize, std: &[f64]) -> f64 {
+    model.begin(ws);
     let (o, a) = (model.state_dim(), model.action_dim());
     let mut s: Vec<f32> = path.obs[t * o..(t + 1) * o].iter().map(|&v| v as f32).collect();
     let mut next = vec![0.0f32; o];
@@ -116,6 +110,8 @@ fn k_step_error(
 }
 
 /// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`.
+/// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) carries its hidden
+/// state over the episode, advanced with every real transition (pre-update = the zero state).
 pub fn run(
     learner: &Learner,
     rule: &RuleConfig,
@@ -131,7 +127,12 @@ pub fn run(
     let prior = learner.planning(&learner.params);
     let mut ws = prior.workspace(1);
     let k = cfg.error_horizon;
-    let mut models: VecDeque<MlpDynamics> = VecDeque::with_capacity(k + 1);
+    let mut models: VecDeque<Planning> = VecDeque::with_capacity(k + 1);
+    // RBAC: the episode's hidden state, advanced with each real transition.
+    let mut recurrent = match &prior {
+        Planning::Lstm(l) => Some(l.clone()),
+        Planning::Mlp(_) => None,
+    };
     let mut path = Path {
         obs: env.reset(cfg.seed)?,
         act: vec![],
@@ -141,8 +142,10 @@ pub fn run(
     let mut total = 0.0;
     for t in 0..cfg.steps {
         let clock = Instant::now();
-        let phi = learner.adapt(rule, &recent(&path, cfg.window, o, a));
-        let model = learner.planning(&phi);
+        let model = match &recurrent {
+            Some(l) => Planning::Lstm(l.clone()),
+            None => learner.planning(&learner.adapt(rule, &recent(&path, cfg.window, o, a))),
+        };
         let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
         let clock = Instant::now();
         let state: Vec<f32> = path.obs[t * o..(t + 1) * o].iter().map(|&v| v as f32).collect();
@@ -169,6 +172,9 @@ pub fn run(
             event: step.info.event.map(|p| p.describe()),
             dropped,
         });
+        if let (Some(l), PlanningWorkspace::Lstm(w)) = (&mut recurrent, &mut ws) {
+            l.observe(w, &state, &command);
+        }
         path.act.extend(&action);
         path.obs.extend(&step.obs);
         if k == 0 {

@@ -23,7 +23,15 @@ pub struct Config {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
+    /// MLP hidden widths (MB, MB+DE, GBAC).
     pub hidden: Vec<usize>,
+    /// LSTM layer widths (RBAC; all equal).
+    #[serde(default = "default_lstm")]
+    pub lstm: Vec<usize>,
+}
+
+fn default_lstm() -> Vec<usize> {
+    vec![256, 256]
 }
 
 /// How the model adapts online.
@@ -36,6 +44,8 @@ pub enum RuleKind {
     De,
     /// GBAC: meta-trained for one-step (or few-step) adaptation.
     Gbac,
+    /// RBAC: an LSTM whose hidden state runs over the episode.
+    Rbac,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -121,6 +131,12 @@ impl Config {
         }
         if self.model.hidden.is_empty() || self.model.hidden.contains(&0) {
             return bad("model.hidden must list positive widths");
+        }
+        if self.model.lstm.is_empty()
+            || self.model.lstm.contains(&0)
+            || self.model.lstm.iter().any(|&w| w != self.model.lstm[0])
+        {
+            return bad("model.lstm must list equal positive widths (one per layer)");
         }
         if self.mpc.candidates == 0 || self.mpc.horizon == 0 || self.eval.error_horizon == 0 {
             return bad("mpc.candidates, mpc.horizon and eval.error_horizon must be positive");

@@ -5,14 +5,15 @@
 
 use crate::config::{Config, RuleConfig, RuleKind};
 use crate::data::{Batch, Dataset, Norms};
-use crate::model::{MlpDynamics, Scaling};
+use crate::model::{LstmDynamics, MlpDynamics, Planning, Scaling};
 use dynamics::checkpoint::{Checkpoint, CheckpointError};
 use dynamics::meta::{adapt, meta_gradient, Order, Window};
 use dynamics::optim::{clip_by_global_norm, Adam};
-use dynamics::{Mlp, Normalizer, Params, Tensor, Var};
+use dynamics::{Lstm, Mlp, Normalizer, Params, Tensor, Var};
 use envs::EnvKind;
 use rand::Rng;
 use std::path::Path;
+use std::sync::Arc;
 
 /// What a checkpoint must agree with to be loaded for a run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -21,6 +22,40 @@ pub struct Architecture {
     pub obs: usize,
     pub act: usize,
     pub hidden: Vec<usize>,
+    /// An LSTM (RBAC) with `hidden.len()` layers of `hidden[0]` units instead of an MLP.
+    #[serde(default)]
+    pub recurrent: bool,
+}
+
+/// The network: an MLP (MB, MB+DE, GBAC) or an LSTM (RBAC).
+pub enum Net {
+    Mlp(Mlp),
+    Lstm(Lstm),
+}
+
+impl Net {
+    fn new(arch: &Architecture) -> Self {
+        let inputs = arch.obs + arch.act;
+        if arch.recurrent {
+            Net::Lstm(Lstm::new(inputs, arch.hidden[0], arch.hidden.len(), arch.obs))
+        } else {
+            Net::Mlp(Mlp::new(inputs, &arch.hidden, arch.obs))
+        }
+    }
+
+    fn param_shapes(&self) -> Vec<(String, dynamics::Shape)> {
+        match self {
+            Net::Mlp(m) => m.param_shapes(),
+            Net::Lstm(l) => l.param_shapes(),
+        }
+    }
+
+    fn init(&self, rng: &mut impl Rng) -> Params<f32> {
+        match self {
+            Net::Mlp(m) => m.init(rng),
+            Net::Lstm(l) => l.init(rng),
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -37,7 +72,7 @@ pub enum LearnerError {
 
 pub struct Learner {
     pub arch: Architecture,
-    pub mlp: Mlp,
+    pub net: Net,
     pub params: Params<f32>,
     /// Learned per-parameter inner step sizes ψ (GBAC with `learn_step_sizes`), and their Adam.
     pub psi: Option<(Params<f32>, Adam<f32>)>,
@@ -52,8 +87,8 @@ pub type Xy = (Var<f32>, Var<f32>);
 
 impl Learner {
     pub fn new(arch: Architecture, rule: RuleConfig, lr: f32, rng: &mut impl Rng) -> Self {
-        let mlp = Mlp::new(arch.obs + arch.act, &arch.hidden, arch.obs);
-        let params: Params<f32> = mlp.init(rng);
+        let net = Net::new(&arch);
+        let params: Params<f32> = net.init(rng);
         let id = |d| Normalizer::identity(d);
         let learn = rule.kind == RuleKind::Gbac && rule.learn_step_sizes;
         let psi = learn.then(|| (step_sizes(&params, rule.alpha), Adam::new(lr)));
@@ -64,7 +99,7 @@ impl Learner {
                 act: id(arch.act),
                 delta: id(arch.obs),
             },
-            mlp,
+            net,
             params,
             adam: Adam::new(lr),
             rule,
@@ -92,7 +127,10 @@ impl Learner {
     }
 
     pub fn loss(&self, params: &[Var<f32>], (x, y): &Xy) -> Var<f32> {
-        self.mlp.forward(params, x).mse(y)
+        match &self.net {
+            Net::Mlp(m) => m.forward(params, x).mse(y),
+            Net::Lstm(_) => panic!("Learner::loss is the MLP's one-step loss; RBAC trains on sequences"),
+        }
     }
 
     /// One round of fitting on the aggregate (Algorithm 6's inner loop), with statistics over
@@ -133,6 +171,19 @@ impl Learner {
                             l
                         };
                         sum += l;
+                        n += 1;
+                    }
+                }
+                RuleKind::Rbac => {
+                    for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
+                        let windows: Vec<_> = (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
+                        let l = self.sequence_loss(&windows);
+                        let mut g: Vec<Tensor<f32>> = dynamics::grad(&l, &self.params.vars, false)
+                            .into_iter()
+                            .map(|g| g.value().clone())
+                            .collect();
+                        self.step(&mut g);
+                        sum += l.item();
                         n += 1;
                     }
                 }
@@ -194,6 +245,43 @@ impl Learner {
         (mean, gp, loss)
     }
 
+    /// RBAC's training loss: the LSTM runs from the zero state over each window's M warm-up
+    /// transitions and is scored on the next K (back-propagation through all M + K steps).
+    /// Windows are the rows of one batch.
+    fn sequence_loss(&self, windows: &[(Batch, Batch)]) -> Var<f32> {
+        let Net::Lstm(lstm) = &self.net else {
+            panic!("sequence_loss needs the LSTM")
+        };
+        let (o, a) = (self.arch.obs, self.arch.act);
+        let (m, k) = (windows[0].0.rows(o), windows[0].1.rows(o));
+        // Step i of every window, as one batch of rows.
+        let at = |i: usize| {
+            let mut b = Batch::default();
+            for (past, future) in windows {
+                let (src, j) = if i < m { (past, i) } else { (future, i - m) };
+                b.s.extend_from_slice(&src.s[j * o..(j + 1) * o]);
+                b.a.extend_from_slice(&src.a[j * a..(j + 1) * a]);
+                b.next.extend_from_slice(&src.next[j * o..(j + 1) * o]);
+            }
+            self.xy(&b)
+        };
+        let mut state = lstm.zero_state(windows.len());
+        let mut total: Option<Var<f32>> = None;
+        for i in 0..m + k {
+            let (x, y) = at(i);
+            let (pred, next) = lstm.step(&self.params.vars, &x, &state);
+            state = next;
+            if i >= m {
+                let l = pred.mse(&y);
+                total = Some(match total {
+                    Some(t) => t.add(&l),
+                    None => l,
+                });
+            }
+        }
+        total.expect("k > 0").mul_scalar(1.0 / k as f32)
+    }
+
     fn step(&mut self, grads: &mut [Tensor<f32>]) {
         clip_by_global_norm(grads, 10.0);
         self.adam.step(&mut self.params, grads);
@@ -202,7 +290,7 @@ impl Learner {
     /// φ from θ* on the newest transitions (Algorithm 8): none for MB, `steps` gradient steps of
     /// size α for MB+DE and GBAC.
     pub fn adapt(&self, rule: &RuleConfig, recent: &Batch) -> Params<f32> {
-        if rule.kind == RuleKind::Mb || recent.s.is_empty() {
+        if matches!(rule.kind, RuleKind::Mb | RuleKind::Rbac) || recent.s.is_empty() {
             return self.params.clone();
         }
         let xy = self.xy(recent);
@@ -216,13 +304,17 @@ impl Learner {
         self.params.with_values(phi.iter().map(|v| v.value().clone()).collect())
     }
 
-    /// The planning model for parameters `params` (θ* or an adapted φ).
-    pub fn planning(&self, params: &Params<f32>) -> MlpDynamics {
-        MlpDynamics::new(
-            &self.mlp,
-            params,
-            Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta),
-        )
+    fn scaling(&self) -> Scaling {
+        Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta)
+    }
+
+    /// The planning model for parameters `params` (θ* or an adapted φ); an LSTM starts from the
+    /// zero state.
+    pub fn planning(&self, params: &Params<f32>) -> Planning {
+        match &self.net {
+            Net::Mlp(m) => Planning::Mlp(Arc::new(MlpDynamics::new(m, params, self.scaling()))),
+            Net::Lstm(l) => Planning::Lstm(LstmDynamics::new(l, params, self.scaling())),
+        }
     }
 
     /// Writes the checkpoint (atomically): parameters, Adam moments, normalizers, architecture,
@@ -301,8 +393,8 @@ impl Learner {
                 });
             }
         }
-        let mlp = Mlp::new(arch.obs + arch.act, &arch.hidden, arch.obs);
-        let params = ck.params(&mlp.param_shapes(), "model/")?;
+        let net = Net::new(&arch);
+        let params = ck.params(&net.param_shapes(), "model/")?;
         let lr = ck.meta::<Config>("config")?.train.lr;
         let get = |name: String| {
             ck.tensor(&name)
@@ -326,7 +418,7 @@ impl Learner {
         let adam = adam_from("adam", ck.meta("adam_t")?)?;
         let rule: RuleConfig = ck.meta("rule")?;
         let psi = if rule.kind == RuleKind::Gbac && rule.learn_step_sizes {
-            let psi = ck.params(&mlp.param_shapes(), "psi/")?;
+            let psi = ck.params(&net.param_shapes(), "psi/")?;
             Some((psi, adam_from("adam_psi", ck.meta("adam_psi_t")?)?))
         } else {
             None
@@ -335,7 +427,7 @@ impl Learner {
             psi,
             norms: ck.meta("norms")?,
             rule,
-            mlp,
+            net,
             params,
             adam,
             arch,

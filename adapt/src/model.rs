@@ -5,6 +5,7 @@ use dynamics::infer::{LstmScratch, LstmWeights, MlpScratch, MlpWeights};
 use dynamics::nn::{Lstm, Mlp, Params};
 use dynamics::normalizer::Normalizer;
 use mpc::BatchDynamics;
+use std::sync::Arc;
 
 /// Input and output scaling of a delta-state model, in f32 for the planner's hot loop.
 #[derive(Clone, Debug)]
@@ -131,9 +132,10 @@ impl BatchDynamics for MlpDynamics {
 /// An LSTM delta-state model for planning: every candidate starts from the model's current
 /// hidden state (`set_state`, advanced by the agent with each real transition) and carries its
 /// own copy along its sequence.
+#[derive(Clone)]
 pub struct LstmDynamics {
-    weights: LstmWeights<f32>,
-    scaling: Scaling,
+    weights: Arc<LstmWeights<f32>>,
+    scaling: Arc<Scaling>,
     act: usize,
     h: Vec<Vec<f32>>,
     c: Vec<Vec<f32>>,
@@ -154,8 +156,8 @@ impl LstmDynamics {
             "LstmDynamics: the LSTM's outputs are not the state"
         );
         Self {
-            weights,
-            scaling,
+            weights: Arc::new(weights),
+            scaling: Arc::new(scaling),
             act,
             h: vec![],
             c: vec![],
@@ -166,6 +168,21 @@ impl LstmDynamics {
     pub fn set_state(&mut self, h: Vec<Vec<f32>>, c: Vec<Vec<f32>>) {
         self.h = h;
         self.c = c;
+    }
+
+    /// Back to the zero state (a new episode).
+    pub fn reset_state(&mut self) {
+        self.set_state(vec![], vec![]);
+    }
+
+    /// Advances the hidden state with a real transition's (s, a), as RBAC does after acting.
+    /// `ws` is any workspace of this model (its first row is used).
+    pub fn observe(&mut self, ws: &mut LstmWorkspace, s: &[f32], a: &[f32]) {
+        self.begin(ws);
+        let mut next = vec![0.0; s.len()];
+        self.predict(ws, s, a, &mut next);
+        let (h, c) = ws.scratch.row_state(0, self.weights.hidden());
+        self.set_state(h, c);
     }
 }
 
@@ -201,5 +218,63 @@ impl BatchDynamics for LstmDynamics {
 
     fn flops_per_row(&self) -> f64 {
         2.0 * self.weights.macs_per_row() as f64
+    }
+}
+
+/// Either planning model, so one closed loop serves MLP (MB, MB+DE, GBAC) and LSTM (RBAC) runs.
+#[derive(Clone)]
+pub enum Planning {
+    Mlp(Arc<MlpDynamics>),
+    Lstm(LstmDynamics),
+}
+
+pub enum PlanningWorkspace {
+    Mlp(MlpWorkspace),
+    Lstm(LstmWorkspace),
+}
+
+impl BatchDynamics for Planning {
+    type Workspace = PlanningWorkspace;
+
+    fn state_dim(&self) -> usize {
+        match self {
+            Planning::Mlp(m) => m.state_dim(),
+            Planning::Lstm(m) => m.state_dim(),
+        }
+    }
+
+    fn action_dim(&self) -> usize {
+        match self {
+            Planning::Mlp(m) => m.action_dim(),
+            Planning::Lstm(m) => m.action_dim(),
+        }
+    }
+
+    fn workspace(&self, rows: usize) -> PlanningWorkspace {
+        match self {
+            Planning::Mlp(m) => PlanningWorkspace::Mlp(m.workspace(rows)),
+            Planning::Lstm(m) => PlanningWorkspace::Lstm(m.workspace(rows)),
+        }
+    }
+
+    fn begin(&self, ws: &mut PlanningWorkspace) {
+        if let (Planning::Lstm(m), PlanningWorkspace::Lstm(w)) = (self, ws) {
+            m.begin(w);
+        }
+    }
+
+    fn predict(&self, ws: &mut PlanningWorkspace, states: &[f32], actions: &[f32], next: &mut [f32]) {
+        match (self, ws) {
+            (Planning::Mlp(m), PlanningWorkspace::Mlp(w)) => m.predict(w, states, actions, next),
+            (Planning::Lstm(m), PlanningWorkspace::Lstm(w)) => m.predict(w, states, actions, next),
+            _ => panic!("Planning::predict: a workspace of the other model kind"),
+        }
+    }
+
+    fn flops_per_row(&self) -> f64 {
+        match self {
+            Planning::Mlp(m) => m.flops_per_row(),
+            Planning::Lstm(m) => m.flops_per_row(),
+        }
     }
 }

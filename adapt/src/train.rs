@@ -46,11 +46,17 @@ pub struct IterationReport {
 pub type Progress<'a> = &'a mut dyn FnMut(&str, u64, u64);
 
 pub fn architecture(cfg: &Config, env: &Env) -> Architecture {
+    let recurrent = cfg.rule.kind == crate::config::RuleKind::Rbac;
     Architecture {
         env: cfg.env,
         obs: env.obs_dim(),
         act: env.act_dim(),
-        hidden: cfg.model.hidden.clone(),
+        hidden: if recurrent {
+            cfg.model.lstm.clone()
+        } else {
+            cfg.model.hidden.clone()
+        },
+        recurrent,
     }
 }
 

@@ -140,3 +140,19 @@ fn learned_step_sizes_are_trained_saved_and_used() {
     let (pre, post, _) = medians(&loaded, &cfg, suite::test_task('a').unwrap().schedule, 1);
     assert!(post < pre, "post-update median {post} is not below pre-update {pre}");
 }
+
+#[test]
+fn rbac_hidden_state_lowers_the_model_error_after_warm_up() {
+    let mut cfg = small(EnvKind::Cheetah);
+    cfg.rule.kind = RuleKind::Rbac;
+    cfg.model.lstm = vec![64];
+    let d = dir("rbac");
+    let learner = train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    assert!(learner.arch.recurrent);
+    let (loaded, _) = Learner::load(&d.join(CHECKPOINT), Some(&learner.arch)).unwrap();
+    let (pre, post, _) = medians(&loaded, &cfg, suite::test_task('a').unwrap().schedule, 1);
+    assert!(
+        post < pre,
+        "RBAC's episode state: median error {post} is not below the zero state's {pre}"
+    );
+}
