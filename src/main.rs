@@ -83,6 +83,32 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The thesis comparison: methods × test tasks × seeds, normalized returns, bar charts.
+    Eval {
+        /// The preset every model is trained with.
+        #[arg(long, default_value = "quick")]
+        preset: String,
+        /// Test task letters, e.g. abc (default: all, a–m).
+        #[arg(long, default_value = "abcdefghijklm")]
+        tasks: String,
+        /// Comma-separated: mb, mb-de, gbac, rbac, mb-oracle, true-model.
+        #[arg(
+            long,
+            default_value = "mb,mb-de,gbac,rbac,mb-oracle,true-model",
+            value_delimiter = ','
+        )]
+        methods: Vec<String>,
+        #[arg(long, default_value_t = 3)]
+        seeds: usize,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The output folder (trained models are cached in OUT/models).
+        #[arg(long, default_value = "runs/eval")]
+        out: PathBuf,
+        /// Print the table as JSON (task, method, mean and normalized return, per-seed returns).
+        #[arg(long)]
+        json: bool,
+    },
     /// The thesis test tasks (a)–(m): env, perturbation, schedule, relation to training.
     Tasks {
         /// Print a JSON list instead of the Markdown table.
@@ -377,6 +403,35 @@ fn main() -> Result<()> {
             println!("median model error: pre-update {pre:.4}, post-update {post:.4}");
         }
         Command::Demo { out, seed, json } => print_rollout(&run::demo(&out, seed)?, json),
+        Command::Eval {
+            preset,
+            tasks,
+            methods,
+            seeds,
+            seed,
+            out,
+            json,
+        } => {
+            let methods = methods
+                .iter()
+                .map(|m| m.parse::<adapt::eval::Method>())
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(anyhow::Error::msg)?;
+            let mut config = adapt::config::Config::preset(&preset)?;
+            if let Some(s) = seed {
+                config.seed = s;
+            }
+            run::eval(
+                &adapt::eval::EvalSpec {
+                    config,
+                    tasks: tasks.chars().collect(),
+                    methods,
+                    seeds,
+                    dir: out,
+                },
+                json,
+            )?;
+        }
         Command::Tasks { json } => {
             if json {
                 let tasks: Vec<_> = envs::suite::test_tasks()

@@ -168,3 +168,110 @@ pub fn write_error_plots(dir: &Path, rows: &[ErrorRow], events: &[Event]) -> Res
     }
     Ok(written)
 }
+
+/// Grouped bars: normalized return per task (x) and method (colour).
+fn eval_chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    tasks: &[char],
+    methods: &[adapt::eval::Method],
+    value: &dyn Fn(char, adapt::eval::Method) -> f64,
+) -> Result<()> {
+    let palette = [
+        RGBColor(120, 120, 120),
+        RGBColor(200, 140, 40),
+        RGBColor(40, 110, 190),
+        RGBColor(150, 60, 160),
+        RGBColor(40, 150, 90),
+        RGBColor(200, 80, 60),
+    ];
+    let top = tasks
+        .iter()
+        .flat_map(|&t| methods.iter().map(move |&m| (t, m)))
+        .map(|(t, m)| value(t, m))
+        .fold(1.2, f64::max);
+    area.fill(&WHITE).map_err(err)?;
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..tasks.len() as f64, 0.0..top)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(tasks.len() + 1)
+        .x_label_formatter(&|x| {
+            tasks
+                .get(x.floor() as usize)
+                .map(|t| format!("({t})"))
+                .unwrap_or_default()
+        })
+        .y_desc("return (MB oracle = 1, worst = 0)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    let width = 0.8 / methods.len() as f64;
+    for (j, &m) in methods.iter().enumerate() {
+        let color = palette[j % palette.len()];
+        chart
+            .draw_series(tasks.iter().enumerate().map(|(i, &t)| {
+                let x0 = i as f64 + 0.1 + j as f64 * width;
+                Rectangle::new([(x0, 0.0), (x0 + width * 0.9, value(t, m).max(0.0))], color.filled())
+            }))
+            .map_err(err)?
+            .label(m.name())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
+    }
+    legend(&mut chart)
+}
+
+/// One bar chart per figure group (novel static, changing, extrapolation) of the normalized
+/// returns: `eval_<group>.{png,svg}` in `dir`; groups without cells are skipped.
+pub fn write_eval_charts(
+    dir: &Path,
+    cells: &[adapt::eval::Cell],
+    methods: &[adapt::eval::Method],
+) -> Result<Vec<std::path::PathBuf>> {
+    use envs::suite::Group;
+    register_font();
+    let mut written = vec![];
+    if cells.iter().all(|c| c.normalized.is_none()) {
+        return Ok(written);
+    }
+    for (group, name) in [
+        (Group::NovelStatic, "novel_static"),
+        (Group::Changing, "changing"),
+        (Group::Extrapolation, "extrapolation"),
+    ] {
+        let mut tasks: Vec<char> = cells.iter().filter(|c| c.group == group).map(|c| c.task).collect();
+        tasks.dedup();
+        if tasks.is_empty() {
+            continue;
+        }
+        let value = |t: char, m: adapt::eval::Method| {
+            cells
+                .iter()
+                .find(|c| c.task == t && c.method == m)
+                .and_then(|c| c.normalized)
+                .unwrap_or(0.0)
+        };
+        let title = format!("normalized return: {}", name.replace('_', " "));
+        let (png, svg) = (
+            dir.join(format!("eval_{name}.png")),
+            dir.join(format!("eval_{name}.svg")),
+        );
+        {
+            let a = BitMapBackend::new(&png, (900, 520)).into_drawing_area();
+            eval_chart(&a, &title, &tasks, methods, &value)?;
+            a.present().map_err(err)?;
+            let a = SVGBackend::new(&svg, (900, 520)).into_drawing_area();
+            eval_chart(&a, &title, &tasks, methods, &value)?;
+            a.present().map_err(err)?;
+        }
+        written.push(png);
+        written.push(svg);
+    }
+    Ok(written)
+}

@@ -246,3 +246,36 @@ pub fn demo(out: &Path, seed: u64) -> Result<RolloutOutcome> {
         out: out.to_path_buf(),
     })
 }
+
+/// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.
+pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
+    std::fs::create_dir_all(&spec.dir).with_context(|| format!("create {}", spec.dir.display()))?;
+    let clock = std::time::Instant::now();
+    let bar = bar();
+    bar.set_length(0);
+    let progress = |m: &str| bar.suspend(|| eprintln!("{m}"));
+    let cells = adapt::eval::evaluate(spec, &progress)?;
+    bar.finish_and_clear();
+    let table = adapt::eval::markdown(&cells, &spec.methods);
+    let tasks: String = spec.tasks.iter().collect();
+    let methods: Vec<&str> = spec.methods.iter().map(|m| m.name()).collect();
+    let md = format!(
+        "# Evaluation\n\nCommand: `limber eval --tasks {tasks} --methods {} --seeds {} --seed {}` ({:.0} s). Each cell: mean return over seeds (normalized: MB oracle = 1, worst method = 0).\n\n{table}",
+        methods.join(","),
+        spec.seeds,
+        spec.config.seed,
+        clock.elapsed().as_secs_f64()
+    );
+    write(&spec.dir.join("eval.md"), &md)?;
+    let value = serde_json::to_value(&cells)?;
+    write(&spec.dir.join("eval.json"), &serde_json::to_string_pretty(&value)?)?;
+    for f in plots::write_eval_charts(&spec.dir, &cells, &spec.methods)? {
+        eprintln!("wrote {}", f.display());
+    }
+    if json {
+        println!("{value}");
+    } else {
+        print!("{table}");
+    }
+    Ok(())
+}

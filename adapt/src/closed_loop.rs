@@ -216,3 +216,38 @@ pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<Path, EnvEr
     }
     Ok(path)
 }
+
+/// MPC with the true MuJoCo model (random shooting over `TrueDynamics`): the thesis' reference
+/// row. Returns the rollout's return.
+pub fn run_true_model(
+    env: &mut Env,
+    steps: usize,
+    candidates: usize,
+    horizon: usize,
+    seed: u64,
+) -> Result<f64, EnvError> {
+    let reward_fn = env.reward_fn();
+    let reward = move |s: &[f32], act: &[f32], n: &[f32], out: &mut [f32]| reward_fn.batch(s, act, n, out);
+    let mut obs = env.reset(seed)?;
+    let mut model = crate::oracle::TrueDynamics::new(env);
+    let mut planner = RandomShooting::new(candidates, horizon, env.act_dim(), seed);
+    let mut total = 0.0;
+    for _ in 0..steps {
+        let state: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
+        let action: Vec<f64> = planner
+            .plan(&model, &reward, &state)
+            .action
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        let step = env.step(&action)?;
+        total += step.reward;
+        obs = step.obs;
+        if step.info.event.is_some() {
+            // The perturbation changed the model itself (a switch or resample): take a new snapshot.
+            model = crate::oracle::TrueDynamics::new(env);
+        }
+        model.set_state(&env.save_state());
+    }
+    Ok(total)
+}

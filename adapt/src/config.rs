@@ -73,6 +73,9 @@ pub struct TrainConfig {
     pub k: usize,
     pub lr: f32,
     pub batch: usize,
+    /// Train on this test task instead of the env's training distribution (the MB oracle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<char>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -137,6 +140,18 @@ impl Config {
             || self.model.lstm.iter().any(|&w| w != self.model.lstm[0])
         {
             return bad("model.lstm must list equal positive widths (one per layer)");
+        }
+        if let Some(id) = t.task {
+            match envs::suite::test_task(id) {
+                Some(task) if task.env == self.env => {}
+                Some(task) => {
+                    return bad(&format!(
+                        "train.task ({id}) is a {} task, the config trains {}",
+                        task.env, self.env
+                    ))
+                }
+                None => return bad(&format!("train.task: no test task ({id})")),
+            }
         }
         if self.mpc.candidates == 0 || self.mpc.horizon == 0 || self.eval.error_horizon == 0 {
             return bad("mpc.candidates, mpc.horizon and eval.error_horizon must be positive");

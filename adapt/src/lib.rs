@@ -5,6 +5,7 @@
 pub mod closed_loop;
 pub mod config;
 pub mod data;
+pub mod eval;
 pub mod learner;
 pub mod model;
 pub mod oracle;

@@ -130,7 +130,10 @@ pub fn train(
         let mut returns = 0.0;
         for r in 0..n {
             let seed = cfg.seed * 1_000_000 + (it * 1000 + r) as u64;
-            env.set_schedule(Schedule::Sampled(suite::training(cfg.env)));
+            env.set_schedule(match t.task.and_then(suite::test_task) {
+                Some(task) => task.schedule,
+                None => Schedule::Sampled(suite::training(cfg.env)),
+            });
             let path = if it == 0 {
                 random_path(&mut env, t.steps, seed)?
             } else {
