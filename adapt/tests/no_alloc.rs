@@ -38,18 +38,25 @@ fn reward(_s: &[f32], a: &[f32], n: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Allocations in 10 plans after 2 warm-up plans.
+/// Allocations in 10 plans after 2 warm-up plans, the fewest over 3 rounds: a one-time lazy
+/// initialization in a rayon worker that joins late (seen once in CI) shows in one round only,
+/// while an allocation per plan shows in every round.
 fn allocations<D: BatchDynamics, P: Planner<D, RewardFn>>(model: &D, planner: &mut P) -> usize {
     let r: RewardFn = reward;
     let state = vec![0.1f32; 20];
     for _ in 0..2 {
         planner.plan(model, &r, &state);
     }
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    for _ in 0..10 {
-        assert!(planner.plan(model, &r, &state).predicted_return.is_finite());
-    }
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+    (0..3)
+        .map(|_| {
+            let before = ALLOCATIONS.load(Ordering::SeqCst);
+            for _ in 0..10 {
+                assert!(planner.plan(model, &r, &state).predicted_return.is_finite());
+            }
+            ALLOCATIONS.load(Ordering::SeqCst) - before
+        })
+        .min()
+        .unwrap()
 }
 
 #[test]
