@@ -51,18 +51,25 @@ fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f
     )
 }
 
+/// Pre- and post-update median errors summed over three rollout seeds (less noise than one).
+fn over_seeds(learner: &Learner, cfg: &Config, schedule: Schedule) -> (f64, f64) {
+    (1..=3)
+        .map(|seed| medians(learner, cfg, schedule.clone(), seed))
+        .fold((0.0, 0.0), |(a, b), (p, q, _)| (a + p, b + q))
+}
+
 #[test]
 fn gbac_adaptation_lowers_the_model_error_on_a_disabled_joint_cheetah() {
     let (learner, cfg) = trained(EnvKind::Cheetah, "cheetah");
-    let (pre, post, _) = medians(&learner, &cfg, suite::test_task('a').unwrap().schedule, 1);
-    assert!(post < pre, "post-update median {post} is not below pre-update {pre}");
+    let (pre, post) = over_seeds(&learner, &cfg, suite::test_task('a').unwrap().schedule);
+    assert!(post < pre, "post-update medians {post} are not below pre-update {pre}");
 }
 
 #[test]
 fn gbac_adaptation_lowers_the_model_error_under_an_object_force() {
     let (learner, cfg) = trained(EnvKind::Arm, "arm");
-    let (pre, post, _) = medians(&learner, &cfg, Schedule::Fixed(Perturbation::ObjectForce { g: 1.5 }), 1);
-    assert!(post < pre, "post-update median {post} is not below pre-update {pre}");
+    let (pre, post) = over_seeds(&learner, &cfg, Schedule::Fixed(Perturbation::ObjectForce { g: 1.5 }));
+    assert!(post < pre, "post-update medians {post} are not below pre-update {pre}");
 }
 
 #[test]
@@ -112,7 +119,7 @@ fn a_checkpoint_for_another_env_or_architecture_is_refused_by_name() {
 
 #[test]
 fn an_unknown_config_key_is_an_error_naming_it() {
-    let text = include_str!("small.toml").replace("epochs = 20", "epocs = 20");
+    let text = include_str!("small.toml").replace("epochs = 60", "epocs = 60");
     let e = Config::from_toml(&text, "my.toml").err().unwrap().to_string();
     assert!(e.contains("my.toml") && e.contains("epocs"), "{e}");
     let e = Config::preset("fast").err().unwrap().to_string();
