@@ -177,26 +177,14 @@ impl Learner {
                 RuleKind::Rbac => {
                     for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
                         let windows: Vec<_> = (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
-                        let l = self.sequence_loss(&windows);
-                        let mut g: Vec<Tensor<f32>> = dynamics::grad(&l, &self.params.vars, false)
-                            .into_iter()
-                            .map(|g| g.value().clone())
-                            .collect();
-                        self.step(&mut g);
-                        sum += l.item();
+                        sum += self.descend(&self.sequence_loss(&windows));
                         n += 1;
                     }
                 }
                 RuleKind::Mb | RuleKind::De => {
                     for _ in 0..(data.transitions() / t.batch).max(1) {
                         let xy = self.xy(&data.sample(t.batch, rng));
-                        let l = self.loss(&self.params.vars, &xy);
-                        let mut g: Vec<Tensor<f32>> = dynamics::grad(&l, &self.params.vars, false)
-                            .into_iter()
-                            .map(|g| g.value().clone())
-                            .collect();
-                        self.step(&mut g);
-                        sum += l.item();
+                        sum += self.descend(&self.loss(&self.params.vars, &xy));
                         n += 1;
                     }
                 }
@@ -280,6 +268,16 @@ impl Learner {
             }
         }
         total.expect("k > 0").mul_scalar(1.0 / k as f32)
+    }
+
+    /// One Adam step on `loss`'s gradient with respect to θ; returns the loss.
+    fn descend(&mut self, loss: &Var<f32>) -> f32 {
+        let mut g: Vec<Tensor<f32>> = dynamics::grad(loss, &self.params.vars, false)
+            .into_iter()
+            .map(|g| g.value().clone())
+            .collect();
+        self.step(&mut g);
+        loss.item()
     }
 
     fn step(&mut self, grads: &mut [Tensor<f32>]) {
