@@ -94,9 +94,11 @@ fn k_step_error(model: &Planning, ws: &mut PlanningWorkspace, path: &Path, t: us
     model.begin(ws);
     let (o, a) = (model.state_dim(), model.action_dim());
     let mut s: Vec<f32> = path.obs[t * o..(t + 1) * o].iter().map(|&v| v as f32).collect();
-    let mut next = vec![0.0f32; o];
+    let (mut next, mut act) = (vec![0.0f32; o], vec![0.0f32; a]);
     for i in t..t + k {
-        let act: Vec<f32> = path.act[i * a..(i + 1) * a].iter().map(|&v| v as f32).collect();
+        act.iter_mut()
+            .zip(&path.act[i * a..(i + 1) * a])
+            .for_each(|(d, &v)| *d = v as f32);
         model.predict(ws, &s, &act, &mut next);
         std::mem::swap(&mut s, &mut next);
     }
@@ -142,9 +144,12 @@ pub fn run(
     let mut total = 0.0;
     for t in 0..cfg.steps {
         let clock = Instant::now();
+        let window = recent(&path, cfg.window, o, a);
         let model = match &recurrent {
             Some(l) => Planning::Lstm(l.clone()),
-            None => learner.planning(&learner.adapt(rule, &recent(&path, cfg.window, o, a))),
+            // Without adaptation the prior is the model: share it instead of copying θ* again.
+            None if !Learner::adapts(rule, &window) => prior.clone(),
+            None => learner.planning(&learner.adapt(rule, &window)),
         };
         let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
         let clock = Instant::now();
@@ -201,20 +206,22 @@ pub fn run(
     })
 }
 
-/// A rollout of uniformly random actions in [-1, 1] (meta-training's iteration 0).
-pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<Path, EnvError> {
+/// A rollout of uniformly random actions in [-1, 1] (meta-training's iteration 0), and its return.
+pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<(Path, f64), EnvError> {
     let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed);
     let mut path = Path {
         obs: env.reset(seed)?,
         act: vec![],
     };
+    let mut total = 0.0;
     for _ in 0..steps {
         let action: Vec<f64> = (0..env.act_dim()).map(|_| rng.random_range(-1.0..=1.0)).collect();
         let step = env.step(&action)?;
+        total += step.reward;
         path.act.extend(&action);
         path.obs.extend(&step.obs);
     }
-    Ok(path)
+    Ok((path, total))
 }
 
 /// MPC with the true MuJoCo model (random shooting over `TrueDynamics`): the thesis' reference

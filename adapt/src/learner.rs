@@ -285,10 +285,16 @@ impl Learner {
         self.adam.step(&mut self.params, grads);
     }
 
+    /// Whether `rule` changes the parameters on `recent` (MB and RBAC never do; nothing does
+    /// before the first transition).
+    pub fn adapts(rule: &RuleConfig, recent: &Batch) -> bool {
+        !matches!(rule.kind, RuleKind::Mb | RuleKind::Rbac) && !recent.s.is_empty()
+    }
+
     /// φ from θ* on the newest transitions (Algorithm 8): none for MB, `steps` gradient steps of
     /// size α for MB+DE and GBAC.
     pub fn adapt(&self, rule: &RuleConfig, recent: &Batch) -> Params<f32> {
-        if matches!(rule.kind, RuleKind::Mb | RuleKind::Rbac) || recent.s.is_empty() {
+        if !Self::adapts(rule, recent) {
             return self.params.clone();
         }
         let xy = self.xy(recent);

@@ -135,7 +135,9 @@ pub fn train(
                 None => Schedule::Sampled(suite::training(cfg.env)),
             });
             let path = if it == 0 {
-                random_path(&mut env, t.steps, seed)?
+                let (path, ret) = random_path(&mut env, t.steps, seed)?;
+                returns += ret;
+                path
             } else {
                 let loop_cfg = LoopConfig {
                     steps: t.steps,
@@ -156,20 +158,6 @@ pub fn train(
                 returns += rollout.total_return;
                 rollout.path
             };
-            if it == 0 {
-                let reward = env.reward_fn();
-                let o = arch.obs;
-                returns += (0..t.steps)
-                    .map(|i| {
-                        let s = &path.obs[i * o..(i + 1) * o];
-                        reward.reward(
-                            s,
-                            &path.act[i * arch.act..(i + 1) * arch.act],
-                            &path.obs[(i + 1) * o..(i + 2) * o],
-                        )
-                    })
-                    .sum::<f64>();
-            }
             data.push(path);
         }
         progress(&format!("iteration {it}: fitting"), 0, 1);
