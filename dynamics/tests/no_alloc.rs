@@ -46,13 +46,20 @@ fn batched_forward_allocates_nothing_after_warm_up() {
         mlp_inf.forward(&x, &mut out);
         lstm_inf.reset(rows, &[], &[]);
         lstm_inf.step(&x, &mut out);
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        for _ in 0..20 {
-            mlp_inf.forward(&x, &mut out);
-            lstm_inf.reset(rows, &[], &[]);
-            lstm_inf.step(&x, &mut out);
-        }
-        ALLOCATIONS.load(Ordering::SeqCst) - before
+        // The fewest over three rounds: a rayon worker's one-time lazy initialization (seen once
+        // in CI) shows in one round only; an allocation per call shows in every round.
+        (0..3)
+            .map(|_| {
+                let before = ALLOCATIONS.load(Ordering::SeqCst);
+                for _ in 0..20 {
+                    mlp_inf.forward(&x, &mut out);
+                    lstm_inf.reset(rows, &[], &[]);
+                    lstm_inf.step(&x, &mut out);
+                }
+                ALLOCATIONS.load(Ordering::SeqCst) - before
+            })
+            .min()
+            .unwrap()
     });
     assert_eq!(counted, 0, "{counted} heap allocations in 20 warm calls");
     // The counter does see allocations: the graph path allocates on every op.
