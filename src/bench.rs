@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use dynamics::infer::MlpInference;
+use dynamics::infer::{MlpInference, NoAmx, Precision};
 use dynamics::meta::{meta_gradient, Order, Window};
 use dynamics::{Mlp, Params, Tensor, Var};
 use rand::rngs::StdRng;
@@ -269,9 +269,14 @@ impl<D: mpc::BatchDynamics + 'static> MpcWorkload<D> {
 }
 
 /// The peers' MLP as a planning model: ŝ' = s + f(s, a), no scaling.
-pub fn peer_mlp_dynamics(obs: usize, act: usize, hidden: &[usize]) -> adapt::model::MlpDynamics {
+pub fn peer_mlp_dynamics(
+    obs: usize,
+    act: usize,
+    hidden: &[usize],
+    precision: Precision,
+) -> Result<adapt::model::MlpDynamics, NoAmx> {
     let (mlp, params) = peer_mlp(obs, act, hidden, &mut StdRng::seed_from_u64(0));
-    adapt::model::MlpDynamics::new(&mlp, &params, adapt::model::Scaling::identity(obs, act))
+    adapt::model::MlpDynamics::with_precision(&mlp, &params, adapt::model::Scaling::identity(obs, act), precision)
 }
 
 /// An LSTM planning model (`layers` × `hidden`, Glorot weights), zero initial state.

@@ -12,6 +12,7 @@ mod runlog;
 use adapt::config::RuleKind;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use dynamics::infer::Precision;
 use dynamics::meta::Order;
 use envs::EnvKind;
 use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
@@ -65,6 +66,9 @@ enum Command {
         seed: u64,
         #[arg(long)]
         steps: Option<usize>,
+        /// Plan in f32 or bf16 (AMX), instead of the checkpoint's mpc.precision.
+        #[arg(long)]
+        precision: Option<Precision>,
         #[arg(long, default_value = "runs/rollout")]
         out: PathBuf,
         /// Print one JSON line.
@@ -79,6 +83,9 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Plan in f32 (default) or bf16 (AMX tiles).
+        #[arg(long)]
+        precision: Option<Precision>,
         /// Last line: {"return", "pre_error_median", "post_error_median"}.
         #[arg(long)]
         json: bool,
@@ -163,6 +170,9 @@ enum Bench {
         lstm_hidden: usize,
         #[arg(long, default_value_t = 2)]
         lstm_layers: usize,
+        /// Arithmetic of the MLP model: f32, or bf16 on AMX tiles (products summed in f32).
+        #[arg(long, default_value = "f32")]
+        precision: Precision,
         #[command(flatten)]
         net: Net,
         #[command(flatten)]
@@ -290,6 +300,7 @@ fn main() -> Result<()> {
             model,
             lstm_hidden,
             lstm_layers,
+            precision,
             net,
             run,
         }) => {
@@ -299,7 +310,7 @@ fn main() -> Result<()> {
                 report(
                     run.json,
                     serde_json::json!({
-                        "bench": "mpc", "planner": planner, "model": model, "candidates": candidates,
+                        "bench": "mpc", "planner": planner, "model": model, "precision": precision, "candidates": candidates,
                         "horizon": horizon, "hidden": if model == "lstm" { vec![lstm_hidden; lstm_layers] } else { net.hidden.clone() },
                         "obs": obs, "act": act, "evaluated": evaluated, "threads": rayon::current_num_threads(),
                         "p50_ms": t.p50_ms, "p99_ms": t.p99_ms, "gflops": flops / (t.p50_ms * 1e-3) / 1e9,
@@ -309,7 +320,7 @@ fn main() -> Result<()> {
             match model.as_str() {
                 "mlp" => {
                     let mut w = bench::MpcWorkload::new(
-                        bench::peer_mlp_dynamics(obs, act, &net.hidden),
+                        bench::peer_mlp_dynamics(obs, act, &net.hidden, precision)?,
                         kind,
                         candidates,
                         horizon,
@@ -321,6 +332,10 @@ fn main() -> Result<()> {
                     report_mpc(t, w.flops(evaluated), evaluated);
                 }
                 "lstm" => {
+                    anyhow::ensure!(
+                        precision == Precision::F32,
+                        "--precision bf16 is for the MLP model (the LSTM runs in f32)"
+                    );
                     let model = bench::lstm_dynamics(obs, act, lstm_hidden, lstm_layers);
                     let mut w = bench::MpcWorkload::new(model, kind, candidates, horizon);
                     let evaluated = w.run();
@@ -381,6 +396,7 @@ fn main() -> Result<()> {
             rule,
             seed,
             steps,
+            precision,
             out,
             json,
         } => {
@@ -391,6 +407,7 @@ fn main() -> Result<()> {
                 rule,
                 seed,
                 steps,
+                precision,
                 out,
             };
             print_rollout(&run::rollout(&spec)?, json);
@@ -402,7 +419,12 @@ fn main() -> Result<()> {
             }
             println!("median model error: pre-update {pre:.4}, post-update {post:.4}");
         }
-        Command::Demo { out, seed, json } => print_rollout(&run::demo(&out, seed)?, json),
+        Command::Demo {
+            out,
+            seed,
+            precision,
+            json,
+        } => print_rollout(&run::demo(&out, seed, precision)?, json),
         Command::Eval {
             preset,
             tasks,

@@ -5,6 +5,8 @@ use adapt::closed_loop::{self, LoopConfig, Rollout};
 use adapt::config::{Config, RuleConfig, RuleKind};
 use adapt::learner::Learner;
 use anyhow::{bail, Context, Result};
+use dynamics::infer::{NoAmx, Precision};
+use dynamics::kernels::amx;
 use envs::{suite, Env, EnvKind, Perturbation, Schedule};
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc::CommandFilter;
@@ -112,6 +114,8 @@ pub struct RolloutSpec {
     pub rule: Option<RuleKind>,
     pub seed: u64,
     pub steps: Option<usize>,
+    /// Override the checkpoint's `mpc.precision`.
+    pub precision: Option<Precision>,
     pub out: PathBuf,
 }
 
@@ -148,10 +152,15 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         kind: spec.rule.unwrap_or(learner.rule.kind),
         ..learner.rule.clone()
     };
+    let precision = spec.precision.unwrap_or(cfg.mpc.precision);
+    if precision == Precision::Bf16 && !amx::available() {
+        bail!("{}", NoAmx);
+    }
     let loop_cfg = LoopConfig {
         steps: spec.steps.unwrap_or(cfg.eval.steps),
         candidates: cfg.mpc.candidates,
         horizon: cfg.mpc.horizon,
+        precision,
         window: cfg.train.m,
         error_horizon: cfg.eval.error_horizon,
         seed: spec.seed,
@@ -226,7 +235,7 @@ pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
 }
 
 /// `limber demo`: the shipped GBAC cheetah, a joint disabled half-way through the rollout.
-pub fn demo(out: &Path, seed: u64) -> Result<RolloutOutcome> {
+pub fn demo(out: &Path, seed: u64, precision: Option<Precision>) -> Result<RolloutOutcome> {
     std::fs::create_dir_all(out).with_context(|| format!("create {}", out.display()))?;
     let checkpoint = out.join("checkpoint.safetensors");
     std::fs::write(&checkpoint, DEMO_CHECKPOINT)?;
@@ -243,6 +252,7 @@ pub fn demo(out: &Path, seed: u64) -> Result<RolloutOutcome> {
         rule: None,
         seed,
         steps: Some(steps),
+        precision,
         out: out.to_path_buf(),
     })
 }

@@ -125,3 +125,25 @@ fn demo_writes_its_log_and_pictures_and_prints_json() {
     ]);
     assert!(!ok && err.contains("env cheetah") && err.contains("ant"), "{err}");
 }
+
+#[test]
+fn demo_plans_in_bf16_where_the_cpu_has_amx() {
+    let out = temp("demo-bf16");
+    let (ok, stdout, err) = limber(&["demo", "--out", out.to_str().unwrap(), "--precision", "bf16", "--json"]);
+    if !dynamics::kernels::amx::available() {
+        assert!(
+            !ok && err.contains("AMX"),
+            "without AMX, bf16 is refused naming why: {err}"
+        );
+        return;
+    }
+    assert!(ok, "{err}");
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let (pre, post) = (
+        last["pre_error_median"].as_f64().unwrap(),
+        last["post_error_median"].as_f64().unwrap(),
+    );
+    assert!(post < pre, "bf16 planning still adapts: post {post} vs pre {pre}");
+    let (ok, _, err) = limber(&["demo", "--out", out.to_str().unwrap(), "--precision", "fp8"]);
+    assert!(!ok && err.contains("fp8") && err.contains("bf16"), "{err}");
+}

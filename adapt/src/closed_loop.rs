@@ -6,6 +6,7 @@ use crate::config::RuleConfig;
 use crate::data::{Batch, Path};
 use crate::learner::Learner;
 use crate::model::{Planning, PlanningWorkspace};
+use dynamics::infer::Precision;
 use envs::{Env, EnvError};
 use mpc::{BatchDynamics, CommandFilter, Planner, RandomShooting};
 use rand::rngs::StdRng;
@@ -24,6 +25,8 @@ pub struct LoopConfig {
     /// K of the K-step model error (0: not computed, as in training rollouts).
     pub error_horizon: usize,
     pub seed: u64,
+    /// Arithmetic of MLP planning models (their K-step errors use the same models).
+    pub precision: Precision,
 }
 
 /// One control step.
@@ -126,7 +129,7 @@ pub fn run(
     let reward_fn = env.reward_fn();
     let reward = move |s: &[f32], act: &[f32], n: &[f32], out: &mut [f32]| reward_fn.batch(s, act, n, out);
     let mut planner = RandomShooting::new(cfg.candidates, cfg.horizon, a, cfg.seed);
-    let prior = learner.planning(&learner.params);
+    let prior = learner.planning(&learner.params, cfg.precision);
     let mut ws = prior.workspace(1);
     let k = cfg.error_horizon;
     let mut models: VecDeque<Planning> = VecDeque::with_capacity(k + 1);
@@ -149,7 +152,7 @@ pub fn run(
             Some(l) => Planning::Lstm(l.clone()),
             // Without adaptation the prior is the model: share it instead of copying θ* again.
             None if !Learner::adapts(rule, &window) => prior.clone(),
-            None => learner.planning(&learner.adapt(rule, &window)),
+            None => learner.planning(&learner.adapt(rule, &window), cfg.precision),
         };
         let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
         let clock = Instant::now();

@@ -1,6 +1,7 @@
 //! Run configuration: TOML presets (`configs/quick.toml`, `configs/paper.toml`) and user files.
 //! An unknown key is an error naming it and where it is.
 
+use dynamics::infer::Precision;
 use dynamics::meta::Order;
 use envs::EnvKind;
 use serde::{Deserialize, Serialize};
@@ -83,6 +84,9 @@ pub struct TrainConfig {
 pub struct MpcConfig {
     pub candidates: usize,
     pub horizon: usize,
+    /// Arithmetic of the MLP planning model: "f32" (default) or "bf16" (AMX tiles; LSTMs stay f32).
+    #[serde(default)]
+    pub precision: Precision,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -155,6 +159,11 @@ impl Config {
         }
         if self.mpc.candidates == 0 || self.mpc.horizon == 0 || self.eval.error_horizon == 0 {
             return bad("mpc.candidates, mpc.horizon and eval.error_horizon must be positive");
+        }
+        if self.mpc.precision == Precision::Bf16 && !dynamics::kernels::amx::available() {
+            return bad(&dynamics::infer::NoAmx
+                .to_string()
+                .replace("precision bf16", "mpc.precision = \"bf16\""));
         }
         if !(self.rule.alpha.is_finite() && self.rule.alpha > 0.0) && self.rule.kind != RuleKind::Mb {
             return bad("rule.alpha must be a positive number");

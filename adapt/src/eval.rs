@@ -186,6 +186,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                     steps: task.horizon,
                     candidates: cfg.mpc.candidates,
                     horizon: cfg.mpc.horizon,
+                    precision: cfg.mpc.precision,
                     window: cfg.train.m,
                     error_horizon: 0,
                     seed,

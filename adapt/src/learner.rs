@@ -7,6 +7,7 @@ use crate::config::{Config, RuleConfig, RuleKind};
 use crate::data::{Batch, Dataset, Norms};
 use crate::model::{LstmDynamics, MlpDynamics, Planning, Scaling};
 use dynamics::checkpoint::{Checkpoint, CheckpointError};
+use dynamics::infer::Precision;
 use dynamics::meta::{adapt, meta_gradient, Order, Window};
 use dynamics::optim::{clip_by_global_norm, Adam};
 use dynamics::{Lstm, Mlp, Normalizer, Params, Tensor, Var};
@@ -312,11 +313,14 @@ impl Learner {
         Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta)
     }
 
-    /// The planning model for parameters `params` (θ* or an adapted φ); an LSTM starts from the
-    /// zero state.
-    pub fn planning(&self, params: &Params<f32>) -> Planning {
+    /// The planning model for parameters `params` (θ* or an adapted φ) at `precision` (an MLP's;
+    /// an LSTM runs in f32); an LSTM starts from the zero state. Panics on bf16 without AMX,
+    /// which config validation rules out.
+    pub fn planning(&self, params: &Params<f32>, precision: Precision) -> Planning {
         match &self.net {
-            Net::Mlp(m) => Planning::Mlp(Arc::new(MlpDynamics::new(m, params, self.scaling()))),
+            Net::Mlp(m) => Planning::Mlp(Arc::new(
+                MlpDynamics::with_precision(m, params, self.scaling(), precision).unwrap_or_else(|e| panic!("{e}")),
+            )),
             Net::Lstm(l) => Planning::Lstm(LstmDynamics::new(l, params, self.scaling())),
         }
     }

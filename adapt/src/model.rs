@@ -1,7 +1,7 @@
 //! Learned dynamics as planners see them: `ŝ' = s + denorm(f(norm(s), norm(a)))`, an MLP or an
 //! LSTM over frozen weights, implementing `mpc::BatchDynamics` with per-thread scratch.
 
-use dynamics::infer::{LstmScratch, LstmWeights, MlpScratch, MlpWeights};
+use dynamics::infer::{LstmScratch, LstmWeights, MlpBf16, MlpBf16Scratch, MlpScratch, MlpWeights, NoAmx, Precision};
 use dynamics::nn::{Lstm, Mlp, Params};
 use dynamics::normalizer::Normalizer;
 use mpc::BatchDynamics;
@@ -73,28 +73,66 @@ impl Scaling {
     }
 }
 
-/// An MLP delta-state model for planning.
+/// An MLP delta-state model for planning, in f32 or in bf16 on AMX tiles.
 pub struct MlpDynamics {
-    weights: MlpWeights<f32>,
+    net: FrozenMlp,
     scaling: Scaling,
     act: usize,
 }
 
+enum FrozenMlp {
+    F32(MlpWeights<f32>),
+    Bf16(MlpBf16),
+}
+
+enum MlpScratchOf {
+    F32(MlpScratch<f32>),
+    Bf16(MlpBf16Scratch),
+}
+
 pub struct MlpWorkspace {
-    scratch: MlpScratch<f32>,
+    scratch: MlpScratchOf,
     x: Vec<f32>,
 }
 
 impl MlpDynamics {
+    /// The f32 model.
     pub fn new(mlp: &Mlp, params: &Params<f32>, scaling: Scaling) -> Self {
-        let weights = MlpWeights::new(mlp, params);
-        let act = weights.inputs() - scaling.s() - mlp.bias_transform;
-        assert_eq!(
-            weights.outputs(),
-            scaling.s(),
-            "MlpDynamics: the MLP's outputs are not the state"
-        );
-        Self { weights, scaling, act }
+        Self::with_precision(mlp, params, scaling, Precision::F32).expect("f32 inference runs everywhere")
+    }
+
+    /// The model at `precision`; bf16 fails on CPUs without AMX.
+    pub fn with_precision(
+        mlp: &Mlp,
+        params: &Params<f32>,
+        scaling: Scaling,
+        precision: Precision,
+    ) -> Result<Self, NoAmx> {
+        let net = match precision {
+            Precision::F32 => FrozenMlp::F32(MlpWeights::new(mlp, params)),
+            Precision::Bf16 => FrozenMlp::Bf16(MlpBf16::new(mlp, params)?),
+        };
+        let (inputs, outputs, _) = net.shape();
+        let act = inputs - scaling.s() - mlp.bias_transform;
+        assert_eq!(outputs, scaling.s(), "MlpDynamics: the MLP's outputs are not the state");
+        Ok(Self { net, scaling, act })
+    }
+
+    pub fn precision(&self) -> Precision {
+        match self.net {
+            FrozenMlp::F32(_) => Precision::F32,
+            FrozenMlp::Bf16(_) => Precision::Bf16,
+        }
+    }
+}
+
+impl FrozenMlp {
+    /// (inputs, outputs, multiply-adds per row).
+    fn shape(&self) -> (usize, usize, usize) {
+        match self {
+            FrozenMlp::F32(w) => (w.inputs(), w.outputs(), w.macs_per_row()),
+            FrozenMlp::Bf16(w) => (w.inputs(), w.outputs(), w.macs_per_row()),
+        }
     }
 }
 
@@ -110,8 +148,12 @@ impl BatchDynamics for MlpDynamics {
     }
 
     fn workspace(&self, rows: usize) -> MlpWorkspace {
+        let scratch = match &self.net {
+            FrozenMlp::F32(w) => MlpScratchOf::F32(w.scratch(rows)),
+            FrozenMlp::Bf16(w) => MlpScratchOf::Bf16(w.scratch(rows)),
+        };
         MlpWorkspace {
-            scratch: self.weights.scratch(rows),
+            scratch,
             x: vec![0.0; rows * (self.scaling.s() + self.act)],
         }
     }
@@ -120,12 +162,16 @@ impl BatchDynamics for MlpDynamics {
         let rows = states.len() / self.scaling.s();
         let x = &mut ws.x[..rows * (self.scaling.s() + self.act)];
         self.scaling.inputs(states, actions, x);
-        self.weights.forward_chunk(&mut ws.scratch, x, next);
+        match (&self.net, &mut ws.scratch) {
+            (FrozenMlp::F32(w), MlpScratchOf::F32(s)) => w.forward_chunk(s, x, next),
+            (FrozenMlp::Bf16(w), MlpScratchOf::Bf16(s)) => w.forward_chunk(s, x, next),
+            _ => panic!("MlpDynamics::predict: a workspace of the other precision"),
+        }
         self.scaling.outputs(states, next);
     }
 
     fn flops_per_row(&self) -> f64 {
-        2.0 * self.weights.macs_per_row() as f64
+        2.0 * self.net.shape().2 as f64
     }
 }
 

@@ -143,6 +143,7 @@ pub fn train(
                     steps: t.steps,
                     candidates: cfg.mpc.candidates,
                     horizon: cfg.mpc.horizon,
+                    precision: cfg.mpc.precision,
                     window: t.m,
                     error_horizon: 0,
                     seed,

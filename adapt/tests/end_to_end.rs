@@ -5,6 +5,8 @@ use adapt::closed_loop::{run, LoopConfig};
 use adapt::config::{Config, RuleKind};
 use adapt::learner::Learner;
 use adapt::train::{train, CHECKPOINT};
+use dynamics::infer::Precision;
+use dynamics::kernels::amx;
 use envs::{suite, Env, EnvKind, Perturbation, Schedule};
 use mpc::CommandFilter;
 use std::path::PathBuf;
@@ -37,6 +39,7 @@ fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f
         window: cfg.train.m,
         error_horizon: cfg.eval.error_horizon,
         seed,
+        precision: cfg.mpc.precision,
     };
     let mut filter = CommandFilter::pass_through(env.act_dim());
     let r = run(learner, &learner.rule, &mut env, &loop_cfg, &mut filter, |_| {}).unwrap();
@@ -126,6 +129,16 @@ fn an_unknown_config_key_is_an_error_naming_it() {
     assert!(e.contains("fast") && e.contains("quick"), "{e}");
     assert_eq!(Config::preset("quick").unwrap().rule.kind, RuleKind::Gbac);
     assert_eq!(Config::preset("paper").unwrap().model.hidden, vec![512, 512, 512]);
+    // Precision: f32 unless asked; a wrong value names the choices; bf16 only with AMX.
+    assert_eq!(Config::preset("quick").unwrap().mpc.precision, Precision::F32);
+    let with =
+        |p: &str| include_str!("small.toml").replace("horizon = 5", &format!("horizon = 5\nprecision = \"{p}\""));
+    let e = Config::from_toml(&with("fp8"), "my.toml").err().unwrap().to_string();
+    assert!(e.contains("fp8") && e.contains("bf16"), "{e}");
+    match Config::from_toml(&with("bf16"), "my.toml") {
+        Ok(cfg) => assert!(amx::available() && cfg.mpc.precision == Precision::Bf16),
+        Err(e) => assert!(!amx::available() && e.to_string().contains("mpc.precision"), "{e}"),
+    }
 }
 
 #[test]

@@ -5,6 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use adapt::model::{LstmDynamics, MlpDynamics, Scaling};
+use dynamics::infer::Precision;
 use dynamics::{Lstm, Mlp};
 use mpc::{BatchDynamics, Cem, CemConfig, Mppi, MppiConfig, Planner, RandomShooting};
 use rand::rngs::StdRng;
@@ -62,13 +63,16 @@ fn allocations<D: BatchDynamics, P: Planner<D, RewardFn>>(model: &D, planner: &m
 #[test]
 fn planners_allocate_nothing_per_plan_after_warm_up() {
     let rng = &mut StdRng::seed_from_u64(0);
-    let mlp = Mlp::new(26, &[64, 64], 20);
-    let mlp = MlpDynamics::new(&mlp, &mlp.init(rng), Scaling::identity(20, 6));
+    let net = Mlp::new(26, &[64, 64], 20);
+    let params = net.init(rng);
+    let mlp = MlpDynamics::new(&net, &params, Scaling::identity(20, 6));
+    // bf16 on AMX where the CPU has it.
+    let bf16 = MlpDynamics::with_precision(&net, &params, Scaling::identity(20, 6), Precision::Bf16).ok();
     let lstm = Lstm::new(26, 32, 2, 20);
     let lstm = LstmDynamics::new(&lstm, &lstm.init(rng), Scaling::identity(20, 6));
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     pool.install(|| {
-        let counts = [
+        let mut counts = vec![
             ("rs/mlp", allocations(&mlp, &mut RandomShooting::new(700, 5, 6, 0))),
             (
                 "cem/mlp",
@@ -84,6 +88,9 @@ fn planners_allocate_nothing_per_plan_after_warm_up() {
             ),
             ("rs/lstm", allocations(&lstm, &mut RandomShooting::new(700, 5, 6, 0))),
         ];
+        if let Some(bf16) = &bf16 {
+            counts.push(("rs/mlp bf16", allocations(bf16, &mut RandomShooting::new(700, 5, 6, 0))));
+        }
         for (name, n) in counts {
             assert_eq!(n, 0, "{name}: {n} heap allocations in 10 warm plans");
         }

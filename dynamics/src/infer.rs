@@ -7,7 +7,7 @@
 
 use rayon::prelude::*;
 
-use crate::kernels::{bias_act, gemm};
+use crate::kernels::{amx, bias_act, gemm};
 use crate::nn::{Lstm, Mlp, Params};
 use crate::Float;
 
@@ -127,6 +127,166 @@ impl<T: Float> MlpWeights<T> {
             );
             bias_act(y, &l.b, !last);
             std::mem::swap(&mut src, &mut dst);
+        }
+    }
+}
+
+/// The arithmetic of a frozen planning model.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f32 throughout (the default; what training and the model-error metrics use).
+    #[default]
+    F32,
+    /// Weights and activations rounded to bf16, products summed in f32, on AMX tiles.
+    Bf16,
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "f32" => Ok(Self::F32),
+            "bf16" => Ok(Self::Bf16),
+            _ => Err(format!("unknown precision '{s}' (one of: f32, bf16)")),
+        }
+    }
+}
+
+/// bf16 inference needs AMX, which only recent Intel CPUs have.
+#[derive(Debug, thiserror::Error)]
+#[error("precision bf16 needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later); this CPU or OS has none, use f32")]
+pub struct NoAmx;
+
+struct PackedLayer {
+    w: amx::Packed,
+    /// Bias padded with zeros to `w.cols()`.
+    b: Vec<f32>,
+    outputs: usize,
+}
+
+/// A frozen MLP in bf16 on AMX tiles ([`Precision::Bf16`]): each layer's input and weights are
+/// rounded to bf16 and its products summed in f32, so outputs differ from [`MlpWeights`] by a few
+/// bf16 roundings (relative 2⁻⁹ each) at several times the speed.
+pub struct MlpBf16 {
+    layers: Vec<PackedLayer>,
+    inputs: usize,
+    bias_transform: Vec<f32>,
+    macs_per_row: usize,
+}
+
+/// One thread's bf16 activations and f32 accumulators for up to `rows` rows of an [`MlpBf16`].
+pub struct MlpBf16Scratch {
+    x: Vec<u16>,
+    y: Vec<u16>,
+    acc: Vec<f32>,
+    rows: usize,
+}
+
+impl MlpBf16 {
+    pub fn new(mlp: &Mlp, params: &Params<f32>) -> Result<Self, NoAmx> {
+        if !amx::available() {
+            return Err(NoAmx);
+        }
+        let f32_weights = MlpWeights::new(mlp, params);
+        let layers = f32_weights
+            .layers
+            .iter()
+            .map(|l| {
+                let w = amx::Packed::new(&l.w, l.inputs, l.outputs);
+                let mut b = l.b.clone();
+                b.resize(w.cols(), 0.0);
+                PackedLayer {
+                    w,
+                    b,
+                    outputs: l.outputs,
+                }
+            })
+            .collect();
+        Ok(Self {
+            layers,
+            inputs: f32_weights.inputs,
+            bias_transform: f32_weights.bias_transform.clone(),
+            macs_per_row: f32_weights.macs_per_row(),
+        })
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.outputs)
+    }
+
+    /// Multiply-adds per row of the unpadded model (for GFLOP/s reports).
+    pub fn macs_per_row(&self) -> usize {
+        self.macs_per_row
+    }
+
+    /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
+    pub fn scratch(&self, rows: usize) -> MlpBf16Scratch {
+        let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let width = self
+            .layers
+            .iter()
+            .map(|l| l.w.rows().max(l.w.cols()))
+            .max()
+            .unwrap_or(0);
+        MlpBf16Scratch {
+            x: vec![0; padded * width],
+            y: vec![0; padded * width],
+            acc: vec![0.0; padded * width],
+            rows,
+        }
+    }
+
+    /// `out = mlp(x)` for at most `scratch.rows` rows, on this thread, without allocating.
+    pub fn forward_chunk(&self, scratch: &mut MlpBf16Scratch, x: &[f32], out: &mut [f32]) {
+        let rows = x.len() / self.inputs.max(1);
+        assert!(
+            rows <= scratch.rows,
+            "MlpBf16::forward_chunk: {rows} rows, scratch holds {}",
+            scratch.rows
+        );
+        let Some(first) = self.layers.first() else {
+            return;
+        };
+        // Rows up to the next block are zero inputs whose outputs are never read.
+        let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let width = first.w.rows();
+        let (mut src, mut dst) = (&mut scratch.x, &mut scratch.y);
+        for (r, row) in src[..padded * width].chunks_exact_mut(width).enumerate() {
+            row.fill(0);
+            if r < rows {
+                let input = x[r * self.inputs..(r + 1) * self.inputs]
+                    .iter()
+                    .chain(&self.bias_transform);
+                for (v, &s) in row.iter_mut().zip(input) {
+                    *v = amx::bf16(s);
+                }
+            }
+        }
+        let acc = &mut scratch.acc;
+        for (i, l) in self.layers.iter().enumerate() {
+            let (k, n) = (l.w.rows(), l.w.cols());
+            amx::gemm(&mut acc[..padded * n], n, &src[..padded * k], k, &l.w, padded);
+            if i + 1 == self.layers.len() {
+                for (o, a) in out.chunks_exact_mut(l.outputs).zip(acc.chunks_exact(n)) {
+                    for ((o, &a), &b) in o.iter_mut().zip(a).zip(&l.b) {
+                        *o = a + b;
+                    }
+                }
+            } else {
+                // Padded columns stay zero (zero weights and bias): the next layer's padded rows.
+                for (d, a) in dst[..padded * n].chunks_exact_mut(n).zip(acc.chunks_exact(n)) {
+                    for ((d, &a), &b) in d.iter_mut().zip(a).zip(&l.b) {
+                        *d = amx::bf16((a + b).max(0.0));
+                    }
+                }
+                std::mem::swap(&mut src, &mut dst);
+            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Optimizers, normalizer, checkpoints and the tape-free inference path.
 
-use dynamics::infer::{LstmInference, MlpInference};
+use dynamics::infer::{LstmInference, MlpBf16, MlpInference, MlpWeights};
+use dynamics::kernels::amx;
 use dynamics::optim::{clip_by_global_norm, clip_by_value, Adam};
 use dynamics::{Checkpoint, CheckpointError, Lstm, Mlp, Normalizer, Params, Tensor, Var};
 use rand::rngs::StdRng;
@@ -161,6 +162,96 @@ fn mlp_inference_equals_the_graph_forward() {
                 .max_abs();
             assert!(diff < 1e-5, "bias transform {bt}, {rows} rows: differs by {diff}");
         }
+    }
+}
+
+/// AMX exists only on recent Intel CPUs; elsewhere the bf16 tests have nothing to run.
+fn amx_or_skip() -> bool {
+    if !amx::available() {
+        eprintln!("skipped: no AMX-BF16 on this machine");
+    }
+    amx::available()
+}
+
+#[test]
+fn amx_gemm_sums_the_bf16_products_exactly_up_to_f32_rounding() {
+    if !amx_or_skip() {
+        return;
+    }
+    let rng = &mut StdRng::seed_from_u64(11);
+    // Padded shapes, several row passes, row strides wider than the matrices.
+    for (m, k, n, extra) in [(32, 32, 32, 0), (160, 512, 512, 0), (64, 26, 20, 32), (32, 7, 50, 64)] {
+        let b = random(rng, (k, n));
+        let packed = amx::Packed::new(b.data(), k, n);
+        let (kp, np) = (packed.rows(), packed.cols());
+        assert!(kp % 32 == 0 && np % 32 == 0 && kp >= k && np >= n);
+        let (lda, ldc) = (kp + extra, np + extra);
+        let mut a = vec![0u16; m * lda];
+        for (i, row) in a.chunks_exact_mut(lda).enumerate() {
+            for (j, v) in row[..k].iter_mut().enumerate() {
+                *v = amx::bf16(((i * 31 + j * 7) % 19) as f32 / 9.5 - 1.0);
+            }
+        }
+        let mut c = vec![f32::NAN; m * ldc];
+        amx::gemm(&mut c, ldc, &a, lda, &packed, m);
+        for i in 0..m {
+            for j in 0..np {
+                let (mut sum, mut size) = (0.0f64, 0.0f64);
+                for l in 0..k.min(kp) {
+                    let w = if j < n {
+                        amx::f32_of(amx::bf16(b.data()[l * n + j])) as f64
+                    } else {
+                        0.0
+                    };
+                    let p = amx::f32_of(a[i * lda + l]) as f64 * w;
+                    sum += p;
+                    size += p.abs();
+                }
+                let got = c[i * ldc + j] as f64;
+                assert!(
+                    (got - sum).abs() <= 1e-6 * size + 1e-30,
+                    "{m}×{k}×{n}: c[{i}][{j}] = {got}, the bf16 products sum to {sum}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn bf16_mlp_stays_within_bf16_rounding_of_f32() {
+    if !amx_or_skip() {
+        return;
+    }
+    let rng = &mut StdRng::seed_from_u64(5);
+    // The planning shape: 26 inputs (+ a bias transform), 3 × 512, 20 outputs.
+    let mlp = Mlp::new(26, &[512, 512, 512], 20).with_bias_transform(3);
+    let params: Params<f32> = mlp.init(rng);
+    let exact = MlpWeights::new(&mlp, &params);
+    let fast = MlpBf16::new(&mlp, &params).unwrap();
+    assert_eq!(
+        (fast.inputs(), fast.outputs(), fast.macs_per_row()),
+        (exact.inputs(), exact.outputs(), exact.macs_per_row())
+    );
+    let (mut se, mut sf) = (exact.scratch(200), fast.scratch(200));
+    for rows in [1, 33, 200] {
+        let x = random(rng, (rows, 26));
+        let (mut want, mut got) = (vec![0.0; rows * 20], vec![0.0; rows * 20]);
+        exact.forward_chunk(&mut se, x.data(), &mut want);
+        fast.forward_chunk(&mut sf, x.data(), &mut got);
+        let scale = want.iter().map(|v| v * v).sum::<f32>().sqrt();
+        let err = want
+            .iter()
+            .zip(&got)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt();
+        // Four layers, each rounding its input and weights to 8 bits of mantissa (2⁻⁹ relative):
+        // a few parts in a thousand in all. A packing or padding mistake is off by order one.
+        assert!(
+            err < 1e-2 * scale,
+            "{rows} rows: bf16 error {err} on outputs of norm {scale}"
+        );
+        assert!(got.iter().all(|v| v.is_finite()));
     }
 }
 
