@@ -176,11 +176,10 @@ pub struct MlpBf16 {
     macs_per_row: usize,
 }
 
-/// One thread's bf16 activations and f32 accumulators for up to `rows` rows of an [`MlpBf16`].
+/// One thread's bf16 activations for up to `rows` rows of an [`MlpBf16`].
 pub struct MlpBf16Scratch {
     x: Vec<u16>,
     y: Vec<u16>,
-    acc: Vec<f32>,
     rows: usize,
 }
 
@@ -237,7 +236,6 @@ impl MlpBf16 {
         MlpBf16Scratch {
             x: vec![0; padded * width],
             y: vec![0; padded * width],
-            acc: vec![0.0; padded * width],
             rows,
         }
     }
@@ -268,23 +266,27 @@ impl MlpBf16 {
                 }
             }
         }
-        let acc = &mut scratch.acc;
         for (i, l) in self.layers.iter().enumerate() {
-            let (k, n) = (l.w.rows(), l.w.cols());
-            amx::gemm(&mut acc[..padded * n], n, &src[..padded * k], k, &l.w, padded);
+            let (k, n, outputs) = (l.w.rows(), l.w.cols(), l.outputs);
+            let a = &src[..padded * k];
             if i + 1 == self.layers.len() {
-                for (o, a) in out.chunks_exact_mut(l.outputs).zip(acc.chunks_exact(n)) {
-                    for ((o, &a), &b) in o.iter_mut().zip(a).zip(&l.b) {
-                        *o = a + b;
+                amx::gemm_blocks(a, k, &l.w, padded, |row, col, block| {
+                    // Only real rows and columns reach `out`.
+                    let cols = outputs.saturating_sub(col).min(amx::BLOCK);
+                    let real = rows.saturating_sub(row).min(amx::BLOCK);
+                    for (r, v) in block.0.chunks_exact(amx::BLOCK).take(real).enumerate() {
+                        let o = &mut out[(row + r) * outputs + col..][..cols];
+                        for ((o, &v), &b) in o.iter_mut().zip(v).zip(&l.b[col..]) {
+                            *o = v + b;
+                        }
                     }
-                }
+                });
             } else {
                 // Padded columns stay zero (zero weights and bias): the next layer's padded rows.
-                for (d, a) in dst[..padded * n].chunks_exact_mut(n).zip(acc.chunks_exact(n)) {
-                    for ((d, &a), &b) in d.iter_mut().zip(a).zip(&l.b) {
-                        *d = amx::bf16((a + b).max(0.0));
-                    }
-                }
+                let d = &mut dst[..padded * n];
+                amx::gemm_blocks(a, k, &l.w, padded, |row, col, block| {
+                    amx::bias_relu_bf16(block, &l.b[col..col + amx::BLOCK], &mut d[row * n + col..], n)
+                });
                 std::mem::swap(&mut src, &mut dst);
             }
         }

@@ -218,6 +218,39 @@ fn amx_gemm_sums_the_bf16_products_exactly_up_to_f32_rounding() {
 }
 
 #[test]
+fn amx_epilogue_rounds_like_the_scalar_bf16() {
+    if !amx_or_skip() {
+        return;
+    }
+    let mut block = amx::Block([0.0; 1024]);
+    for (i, v) in block.0.iter_mut().enumerate() {
+        // Ties, negatives, tiny and large values, a NaN.
+        *v = match i % 5 {
+            0 => 1.0 + (i as f32) * 2f32.powi(-8),
+            1 => -(i as f32),
+            2 => (i as f32) * 1e-30,
+            3 => (i as f32) * 1e30,
+            _ => (i as f32).sin(),
+        };
+    }
+    block.0[7] = f32::NAN;
+    let bias: Vec<f32> = (0..32).map(|j| j as f32 * 0.01 - 0.1).collect();
+    let ldd = 40;
+    let mut dst = vec![7u16; 32 * ldd];
+    amx::bias_relu_bf16(&block, &bias, &mut dst, ldd);
+    for i in 0..32 {
+        for j in 0..32 {
+            let want = amx::bf16((block.0[i * 32 + j] + bias[j]).max(0.0));
+            assert_eq!(dst[i * ldd + j], want, "row {i} column {j}");
+        }
+        assert!(
+            dst[i * ldd + 32..(i + 1) * ldd].iter().all(|&v| v == 7),
+            "row {i}: wrote past its 32 columns"
+        );
+    }
+}
+
+#[test]
 fn bf16_mlp_stays_within_bf16_rounding_of_f32() {
     if !amx_or_skip() {
         return;

@@ -10,7 +10,8 @@ use std::sync::OnceLock;
 pub const BLOCK: usize = 32;
 
 /// Rows of `a` per pass over `b`'s column blocks, so that they stay in L2 while `b`'s block
-/// (up to 32 KB for 512 rows) stays in L1. Measured: 128 rows ran 1.8× faster than 256.
+/// (up to 32 KB for 512 rows) stays in L1. Alone, 128 rows ran 1.8× faster than 256; in the
+/// planner, 64 to 256 measure within noise.
 const ROWS_PER_PASS: usize = 128;
 
 /// Whether this CPU has AMX-BF16 and the OS gave this process the tile state (asked once).
@@ -25,8 +26,12 @@ fn detect() -> bool {
     const XFEATURE_XTILEDATA: libc::c_long = 18;
     let leaf7 = std::arch::x86_64::__cpuid_count(7, 0);
     let (amx_bf16, amx_tile) = (leaf7.edx & (1 << 22) != 0, leaf7.edx & (1 << 24) != 0);
-    // Linux hands out the 8 KB of tile registers only to a process that asks for them.
-    amx_bf16 && amx_tile && unsafe { libc::syscall(libc::SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) } == 0
+    // Linux hands out the 8 KB of tile registers only to a process that asks for them. Every AMX
+    // CPU has AVX-512 (with its bf16 conversions) as well; the epilogues rely on it.
+    amx_bf16
+        && amx_tile
+        && std::arch::is_x86_feature_detected!("avx512bf16")
+        && unsafe { libc::syscall(libc::SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) } == 0
 }
 
 #[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
@@ -120,16 +125,18 @@ const CONFIG: TileConfig = TileConfig {
     rows: [16, 16, 16, 16, 16, 16, 16, 16, 0, 0, 0, 0, 0, 0, 0, 0],
 };
 
-/// `c[i][j] = Σ_k a[i][k] · b[k][j]` for `i < m`, `j < b.cols()`, `k < b.rows()`, on row-major
-/// buffers with row strides `lda` (bf16 elements) and `ldc` (f32 elements). `m` is a multiple
-/// of [`BLOCK`]. Panics if [`available`] is false.
-pub fn gemm(c: &mut [f32], ldc: usize, a: &[u16], lda: usize, b: &Packed, m: usize) {
+/// A 32×32 block of a product, row-major, as [`gemm_blocks`] hands it over.
+#[repr(C, align(64))]
+pub struct Block(pub [f32; BLOCK * BLOCK]);
+
+/// Computes `a · b` (`a`: `m` rows of `b.rows()` bf16 values, row stride `lda`; `m` a multiple
+/// of [`BLOCK`]) one 32×32 block at a time and hands each to `epilogue(row, col, block)` while it
+/// is in L1, so bias, activation and conversion cost no extra pass over memory. Panics if
+/// [`available`] is false.
+pub fn gemm_blocks(a: &[u16], lda: usize, b: &Packed, m: usize, mut epilogue: impl FnMut(usize, usize, &Block)) {
     assert!(available(), "amx::gemm: this CPU or OS has no AMX-BF16 tiles");
     assert_eq!(m % BLOCK, 0, "amx::gemm: {m} rows, not a multiple of {BLOCK}");
-    assert!(
-        lda >= b.rows && ldc >= b.cols,
-        "amx::gemm: row strides below the matrix widths"
-    );
+    assert!(lda >= b.rows, "amx::gemm: row stride {lda} below the width {}", b.rows);
     if m == 0 {
         return;
     }
@@ -138,22 +145,62 @@ pub fn gemm(c: &mut [f32], ldc: usize, a: &[u16], lda: usize, b: &Packed, m: usi
         "amx::gemm: a holds {} values",
         a.len()
     );
+    // SAFETY: the tiles are available (checked), and every tile load stays inside `a` and
+    // `b.data` by the bounds just asserted (a tile reads 16 rows of 64 bytes from a block corner);
+    // stores go to a local block.
+    unsafe { gemm_tiles(a.as_ptr(), lda, b, m, &mut epilogue) }
+}
+
+/// `c[i][j] = Σ_k a[i][k] · b[k][j]` for `i < m`, `j < b.cols()`, `k < b.rows()`, on row-major
+/// buffers with row strides `lda` (bf16 elements) and `ldc` (f32 elements); see [`gemm_blocks`].
+pub fn gemm(c: &mut [f32], ldc: usize, a: &[u16], lda: usize, b: &Packed, m: usize) {
+    assert!(ldc >= b.cols, "amx::gemm: row stride {ldc} below the width {}", b.cols);
     assert!(
-        c.len() >= (m - 1) * ldc + b.cols,
+        m == 0 || c.len() >= (m - 1) * ldc + b.cols,
         "amx::gemm: c holds {} values",
         c.len()
     );
-    // SAFETY: the tiles are available (checked), and every tile load and store below stays
-    // inside `a`, `b.data` and `c` by the bounds just asserted: a tile touches 16 rows of 64 bytes
-    // starting at a 32-aligned block corner.
-    unsafe { gemm_tiles(c.as_mut_ptr(), ldc, a.as_ptr(), lda, b, m) }
+    gemm_blocks(a, lda, b, m, |row, col, block| {
+        for (i, src) in block.0.chunks_exact(BLOCK).enumerate() {
+            c[(row + i) * ldc + col..][..BLOCK].copy_from_slice(src);
+        }
+    });
+}
+
+/// Writes `bf16(relu(block + bias))` (`bias`: the block's 32 columns) to `dst[i * ldd..][..32]`
+/// for each row `i`: a hidden layer's epilogue, in AVX-512 (the build targets plain x86-64, whose
+/// SSE2 made this a third of the bf16 forward).
+pub fn bias_relu_bf16(block: &Block, bias: &[f32], dst: &mut [u16], ldd: usize) {
+    assert!(available(), "amx::bias_relu_bf16: this CPU or OS has no AMX-BF16 tiles");
+    assert!(bias.len() == BLOCK && dst.len() >= (BLOCK - 1) * ldd + BLOCK);
+    // SAFETY: `available` checked AVX512-BF16 (which implies AVX-512F).
+    unsafe { bias_relu_bf16_avx512(block, bias, dst, ldd) }
+}
+
+#[target_feature(enable = "avx512f,avx512bf16")]
+unsafe fn bias_relu_bf16_avx512(block: &Block, bias: &[f32], dst: &mut [u16], ldd: usize) {
+    use std::arch::x86_64::*;
+    let zero = _mm512_setzero_ps();
+    let (b0, b1) = (_mm512_loadu_ps(bias.as_ptr()), _mm512_loadu_ps(bias.as_ptr().add(16)));
+    for i in 0..BLOCK {
+        let src = block.0.as_ptr().add(i * BLOCK);
+        let lo = _mm512_max_ps(_mm512_add_ps(_mm512_load_ps(src), b0), zero);
+        let hi = _mm512_max_ps(_mm512_add_ps(_mm512_load_ps(src.add(16)), b1), zero);
+        // Rounds to nearest even, as `bf16`.
+        let packed = _mm512_cvtne2ps_pbh(hi, lo);
+        _mm512_storeu_si512(
+            dst.as_mut_ptr().add(i * ldd) as *mut __m512i,
+            std::mem::transmute::<__m512bh, __m512i>(packed),
+        );
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
-unsafe fn gemm_tiles(c: *mut f32, ldc: usize, a: *const u16, lda: usize, b: &Packed, m: usize) {
+unsafe fn gemm_tiles(a: *const u16, lda: usize, b: &Packed, m: usize, epilogue: &mut impl FnMut(usize, usize, &Block)) {
     use std::arch::asm;
     let steps = b.rows / BLOCK;
-    let (sa, sc, sb) = (lda * 2, ldc * 4, 64usize);
+    let (sa, sb, sc) = (lda * 2, 64usize, BLOCK * 4);
+    let mut block = Block([0.0; BLOCK * BLOCK]);
     asm!("ldtilecfg [{0}]", in(reg) &CONFIG as *const TileConfig);
     for pass in (0..m).step_by(ROWS_PER_PASS) {
         let pass_end = (pass + ROWS_PER_PASS).min(m);
@@ -184,7 +231,7 @@ unsafe fn gemm_tiles(c: *mut f32, ldc: usize, a: *const u16, lda: usize, b: &Pac
                         options(nostack, readonly),
                     );
                 }
-                let c0 = c.add(mb * ldc + nb * BLOCK);
+                let c0 = block.0.as_mut_ptr();
                 asm!(
                     "tilestored [{c0} + {sc}*1], tmm0",
                     "tilestored [{c1} + {sc}*1], tmm1",
@@ -192,11 +239,12 @@ unsafe fn gemm_tiles(c: *mut f32, ldc: usize, a: *const u16, lda: usize, b: &Pac
                     "tilestored [{c3} + {sc}*1], tmm3",
                     c0 = in(reg) c0,
                     c1 = in(reg) c0.add(16),
-                    c2 = in(reg) c0.add(16 * ldc),
-                    c3 = in(reg) c0.add(16 * ldc + 16),
+                    c2 = in(reg) c0.add(16 * BLOCK),
+                    c3 = in(reg) c0.add(16 * BLOCK + 16),
                     sc = in(reg) sc,
                     options(nostack),
                 );
+                epilogue(mb, nb * BLOCK, &block);
             }
         }
     }
@@ -205,6 +253,6 @@ unsafe fn gemm_tiles(c: *mut f32, ldc: usize, a: *const u16, lda: usize, b: &Pac
 }
 
 #[cfg(not(target_arch = "x86_64"))]
-unsafe fn gemm_tiles(_: *mut f32, _: usize, _: *const u16, _: usize, _: &Packed, _: usize) {
+unsafe fn gemm_tiles(_: *const u16, _: usize, _: &Packed, _: usize, _: &mut impl FnMut(usize, usize, &Block)) {
     unreachable!("amx::gemm: AMX exists only on x86_64")
 }
