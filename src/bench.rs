@@ -280,8 +280,14 @@ pub fn peer_mlp_dynamics(
 }
 
 /// An LSTM planning model (`layers` × `hidden`, Glorot weights), zero initial state.
-pub fn lstm_dynamics(obs: usize, act: usize, hidden: usize, layers: usize) -> adapt::model::LstmDynamics {
+pub fn lstm_dynamics(
+    obs: usize,
+    act: usize,
+    hidden: usize,
+    layers: usize,
+    precision: Precision,
+) -> Result<adapt::model::LstmDynamics, NoAmx> {
     let lstm = dynamics::Lstm::new(obs + act, hidden, layers, obs);
     let params = lstm.init::<f32>(&mut StdRng::seed_from_u64(0));
-    adapt::model::LstmDynamics::new(&lstm, &params, adapt::model::Scaling::identity(obs, act))
+    adapt::model::LstmDynamics::with_precision(&lstm, &params, adapt::model::Scaling::identity(obs, act), precision)
 }

@@ -170,7 +170,7 @@ enum Bench {
         lstm_hidden: usize,
         #[arg(long, default_value_t = 2)]
         lstm_layers: usize,
-        /// Arithmetic of the MLP model: f32, or bf16 on AMX tiles (products summed in f32).
+        /// Arithmetic of the model: f32, or bf16 on AMX tiles (products summed in f32).
         #[arg(long, default_value = "f32")]
         precision: Precision,
         #[command(flatten)]
@@ -332,11 +332,7 @@ fn main() -> Result<()> {
                     report_mpc(t, w.flops(evaluated), evaluated);
                 }
                 "lstm" => {
-                    anyhow::ensure!(
-                        precision == Precision::F32,
-                        "--precision bf16 is for the MLP model (the LSTM runs in f32)"
-                    );
-                    let model = bench::lstm_dynamics(obs, act, lstm_hidden, lstm_layers);
+                    let model = bench::lstm_dynamics(obs, act, lstm_hidden, lstm_layers, precision)?;
                     let mut w = bench::MpcWorkload::new(model, kind, candidates, horizon);
                     let evaluated = w.run();
                     let t = bench::time(2, run.repeats, || {

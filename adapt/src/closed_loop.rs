@@ -25,7 +25,7 @@ pub struct LoopConfig {
     /// K of the K-step model error (0: not computed, as in training rollouts).
     pub error_horizon: usize,
     pub seed: u64,
-    /// Arithmetic of MLP planning models (their K-step errors use the same models).
+    /// Arithmetic of the planning models (their K-step errors use the same models).
     pub precision: Precision,
 }
 

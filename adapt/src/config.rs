@@ -84,7 +84,7 @@ pub struct TrainConfig {
 pub struct MpcConfig {
     pub candidates: usize,
     pub horizon: usize,
-    /// Arithmetic of the MLP planning model: "f32" (default) or "bf16" (AMX tiles; LSTMs stay f32).
+    /// Arithmetic of the planning model: "f32" (default) or "bf16" (AMX tiles).
     #[serde(default)]
     pub precision: Precision,
 }

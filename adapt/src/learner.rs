@@ -313,15 +313,17 @@ impl Learner {
         Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta)
     }
 
-    /// The planning model for parameters `params` (θ* or an adapted φ) at `precision` (an MLP's;
-    /// an LSTM runs in f32); an LSTM starts from the zero state. Panics on bf16 without AMX,
-    /// which config validation rules out.
+    /// The planning model for parameters `params` (θ* or an adapted φ) at `precision`; an LSTM
+    /// starts from the zero state. Panics on bf16 without AMX, which config validation and the
+    /// rollout command rule out.
     pub fn planning(&self, params: &Params<f32>, precision: Precision) -> Planning {
         match &self.net {
             Net::Mlp(m) => Planning::Mlp(Arc::new(
                 MlpDynamics::with_precision(m, params, self.scaling(), precision).unwrap_or_else(|e| panic!("{e}")),
             )),
-            Net::Lstm(l) => Planning::Lstm(LstmDynamics::new(l, params, self.scaling())),
+            Net::Lstm(l) => Planning::Lstm(
+                LstmDynamics::with_precision(l, params, self.scaling(), precision).unwrap_or_else(|e| panic!("{e}")),
+            ),
         }
     }
 

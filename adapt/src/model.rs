@@ -1,7 +1,11 @@
 //! Learned dynamics as planners see them: `ŝ' = s + denorm(f(norm(s), norm(a)))`, an MLP or an
-//! LSTM over frozen weights, implementing `mpc::BatchDynamics` with per-thread scratch.
+//! LSTM over frozen weights in f32 or bf16, implementing `mpc::BatchDynamics` with per-thread
+//! scratch.
 
-use dynamics::infer::{LstmScratch, LstmWeights, MlpBf16, MlpBf16Scratch, MlpScratch, MlpWeights, NoAmx, Precision};
+use dynamics::infer::{
+    LstmBf16, LstmBf16Scratch, LstmScratch, LstmWeights, MlpBf16, MlpBf16Scratch, MlpScratch, MlpWeights, NoAmx,
+    Precision,
+};
 use dynamics::nn::{Lstm, Mlp, Params};
 use dynamics::normalizer::Normalizer;
 use mpc::BatchDynamics;
@@ -180,34 +184,68 @@ impl BatchDynamics for MlpDynamics {
 /// own copy along its sequence.
 #[derive(Clone)]
 pub struct LstmDynamics {
-    weights: Arc<LstmWeights<f32>>,
+    net: Arc<FrozenLstm>,
     scaling: Arc<Scaling>,
     act: usize,
     h: Vec<Vec<f32>>,
     c: Vec<Vec<f32>>,
 }
 
+enum FrozenLstm {
+    F32(LstmWeights<f32>),
+    Bf16(LstmBf16),
+}
+
+enum LstmScratchOf {
+    F32(LstmScratch<f32>),
+    Bf16(LstmBf16Scratch),
+}
+
 pub struct LstmWorkspace {
-    scratch: LstmScratch<f32>,
+    scratch: LstmScratchOf,
     x: Vec<f32>,
 }
 
+impl FrozenLstm {
+    /// (inputs, outputs, hidden, multiply-adds per row and step).
+    fn shape(&self) -> (usize, usize, usize, usize) {
+        match self {
+            FrozenLstm::F32(w) => (w.inputs(), w.outputs(), w.hidden(), w.macs_per_row()),
+            FrozenLstm::Bf16(w) => (w.inputs(), w.outputs(), w.hidden(), w.macs_per_row()),
+        }
+    }
+}
+
 impl LstmDynamics {
+    /// The f32 model.
     pub fn new(lstm: &Lstm, params: &Params<f32>, scaling: Scaling) -> Self {
-        let weights = LstmWeights::new(lstm, params);
-        let act = weights.inputs() - scaling.s();
+        Self::with_precision(lstm, params, scaling, Precision::F32).expect("f32 inference runs everywhere")
+    }
+
+    /// The model at `precision`; bf16 fails on CPUs without AMX.
+    pub fn with_precision(
+        lstm: &Lstm,
+        params: &Params<f32>,
+        scaling: Scaling,
+        precision: Precision,
+    ) -> Result<Self, NoAmx> {
+        let net = match precision {
+            Precision::F32 => FrozenLstm::F32(LstmWeights::new(lstm, params)),
+            Precision::Bf16 => FrozenLstm::Bf16(LstmBf16::new(lstm, params)?),
+        };
+        let (inputs, outputs, _, _) = net.shape();
         assert_eq!(
-            weights.outputs(),
+            outputs,
             scaling.s(),
             "LstmDynamics: the LSTM's outputs are not the state"
         );
-        Self {
-            weights: Arc::new(weights),
+        Ok(Self {
+            net: Arc::new(net),
+            act: inputs - scaling.s(),
             scaling: Arc::new(scaling),
-            act,
             h: vec![],
             c: vec![],
-        }
+        })
     }
 
     /// The hidden state every planned sequence starts from (one vector per layer; empty = zeros).
@@ -227,7 +265,11 @@ impl LstmDynamics {
         self.begin(ws);
         let mut next = vec![0.0; s.len()];
         self.predict(ws, s, a, &mut next);
-        let (h, c) = ws.scratch.row_state(0, self.weights.hidden());
+        let hidden = self.net.shape().2;
+        let (h, c) = match &ws.scratch {
+            LstmScratchOf::F32(s) => s.row_state(0, hidden),
+            LstmScratchOf::Bf16(s) => s.row_state(0, hidden),
+        };
         self.set_state(h, c);
     }
 }
@@ -244,26 +286,38 @@ impl BatchDynamics for LstmDynamics {
     }
 
     fn workspace(&self, rows: usize) -> LstmWorkspace {
+        let scratch = match &*self.net {
+            FrozenLstm::F32(w) => LstmScratchOf::F32(w.scratch(rows)),
+            FrozenLstm::Bf16(w) => LstmScratchOf::Bf16(w.scratch(rows)),
+        };
         LstmWorkspace {
-            scratch: self.weights.scratch(rows),
+            scratch,
             x: vec![0.0; rows * (self.scaling.s() + self.act)],
         }
     }
 
     fn begin(&self, ws: &mut LstmWorkspace) {
-        self.weights.reset_chunk(&mut ws.scratch, &self.h, &self.c);
+        match (&*self.net, &mut ws.scratch) {
+            (FrozenLstm::F32(w), LstmScratchOf::F32(s)) => w.reset_chunk(s, &self.h, &self.c),
+            (FrozenLstm::Bf16(w), LstmScratchOf::Bf16(s)) => w.reset_chunk(s, &self.h, &self.c),
+            _ => panic!("LstmDynamics::begin: a workspace of the other precision"),
+        }
     }
 
     fn predict(&self, ws: &mut LstmWorkspace, states: &[f32], actions: &[f32], next: &mut [f32]) {
         let rows = states.len() / self.scaling.s();
         let x = &mut ws.x[..rows * (self.scaling.s() + self.act)];
         self.scaling.inputs(states, actions, x);
-        self.weights.step_chunk(&mut ws.scratch, x, next);
+        match (&*self.net, &mut ws.scratch) {
+            (FrozenLstm::F32(w), LstmScratchOf::F32(s)) => w.step_chunk(s, x, next),
+            (FrozenLstm::Bf16(w), LstmScratchOf::Bf16(s)) => w.step_chunk(s, x, next),
+            _ => panic!("LstmDynamics::predict: a workspace of the other precision"),
+        }
         self.scaling.outputs(states, next);
     }
 
     fn flops_per_row(&self) -> f64 {
-        2.0 * self.weights.macs_per_row() as f64
+        2.0 * self.net.shape().3 as f64
     }
 }
 

@@ -68,8 +68,10 @@ fn planners_allocate_nothing_per_plan_after_warm_up() {
     let mlp = MlpDynamics::new(&net, &params, Scaling::identity(20, 6));
     // bf16 on AMX where the CPU has it.
     let bf16 = MlpDynamics::with_precision(&net, &params, Scaling::identity(20, 6), Precision::Bf16).ok();
-    let lstm = Lstm::new(26, 32, 2, 20);
-    let lstm = LstmDynamics::new(&lstm, &lstm.init(rng), Scaling::identity(20, 6));
+    let net = Lstm::new(26, 32, 2, 20);
+    let params = net.init(rng);
+    let lstm = LstmDynamics::new(&net, &params, Scaling::identity(20, 6));
+    let lstm_bf16 = LstmDynamics::with_precision(&net, &params, Scaling::identity(20, 6), Precision::Bf16).ok();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     pool.install(|| {
         let mut counts = vec![
@@ -88,8 +90,12 @@ fn planners_allocate_nothing_per_plan_after_warm_up() {
             ),
             ("rs/lstm", allocations(&lstm, &mut RandomShooting::new(700, 5, 6, 0))),
         ];
-        if let Some(bf16) = &bf16 {
-            counts.push(("rs/mlp bf16", allocations(bf16, &mut RandomShooting::new(700, 5, 6, 0))));
+        if let (Some(mlp), Some(lstm)) = (&bf16, &lstm_bf16) {
+            counts.push(("rs/mlp bf16", allocations(mlp, &mut RandomShooting::new(700, 5, 6, 0))));
+            counts.push((
+                "rs/lstm bf16",
+                allocations(lstm, &mut RandomShooting::new(700, 5, 6, 0)),
+            ));
         }
         for (name, n) in counts {
             assert_eq!(n, 0, "{name}: {n} heap allocations in 10 warm plans");

@@ -159,11 +159,67 @@ impl std::str::FromStr for Precision {
 #[error("precision bf16 needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later); this CPU or OS has none, use f32")]
 pub struct NoAmx;
 
+/// A linear layer packed for AMX; `padded` below is a row count rounded up to [`amx::BLOCK`]
+/// (rows past the real ones are zero inputs whose outputs are never read).
 struct PackedLayer {
     w: amx::Packed,
     /// Bias padded with zeros to `w.cols()`.
     b: Vec<f32>,
     outputs: usize,
+}
+
+impl PackedLayer {
+    fn new(l: &Layer<f32>) -> Self {
+        let w = amx::Packed::new(&l.w, l.inputs, l.outputs);
+        let mut b = l.b.clone();
+        b.resize(w.cols(), 0.0);
+        Self {
+            w,
+            b,
+            outputs: l.outputs,
+        }
+    }
+
+    /// `out = a·W + b` for the first `rows` of `a`'s `padded` rows (`out`: rows × outputs).
+    fn linear(&self, a: &[u16], padded: usize, rows: usize, out: &mut [f32]) {
+        let (k, outputs) = (self.w.rows(), self.outputs);
+        amx::gemm_blocks(&a[..padded * k], k, &self.w, padded, |row, col, block| {
+            let cols = outputs.saturating_sub(col).min(amx::BLOCK);
+            let real = rows.saturating_sub(row).min(amx::BLOCK);
+            for (r, v) in block.0.chunks_exact(amx::BLOCK).take(real).enumerate() {
+                let o = &mut out[(row + r) * outputs + col..][..cols];
+                for ((o, &v), &b) in o.iter_mut().zip(v).zip(&self.b[col..]) {
+                    *o = v + b;
+                }
+            }
+        });
+    }
+
+    /// `next = bf16(relu(a·W + b))` for all `padded` rows (`next`: padded × `w.cols()`; padded
+    /// columns come out zero, as the next layer's padded rows need).
+    fn relu_bf16(&self, a: &[u16], padded: usize, next: &mut [u16]) {
+        let (k, n) = (self.w.rows(), self.w.cols());
+        let next = &mut next[..padded * n];
+        amx::gemm_blocks(&a[..padded * k], k, &self.w, padded, |row, col, block| {
+            amx::bias_relu_bf16(block, &self.b[col..col + amx::BLOCK], &mut next[row * n + col..], n)
+        });
+    }
+}
+
+/// Fills `dst`'s first `padded` rows of `width` with bf16 rows `[parts…]` for `r < rows`, zeros
+/// elsewhere; a part `(src, len, stride)` contributes `src[r·stride..][..len]` (stride 0: the same
+/// values in every row).
+fn pack_rows(dst: &mut [u16], width: usize, padded: usize, rows: usize, parts: &[(&[f32], usize, usize)]) {
+    for (r, row) in dst[..padded * width].chunks_exact_mut(width).enumerate() {
+        row.fill(0);
+        if r < rows {
+            let mut at = 0;
+            for &(src, len, stride) in parts {
+                amx::to_bf16(&mut row[at..at + len], &src[r * stride..][..len]);
+                at += len;
+            }
+        }
+    }
 }
 
 /// A frozen MLP in bf16 on AMX tiles ([`Precision::Bf16`]): each layer's input and weights are
@@ -189,20 +245,7 @@ impl MlpBf16 {
             return Err(NoAmx);
         }
         let f32_weights = MlpWeights::new(mlp, params);
-        let layers = f32_weights
-            .layers
-            .iter()
-            .map(|l| {
-                let w = amx::Packed::new(&l.w, l.inputs, l.outputs);
-                let mut b = l.b.clone();
-                b.resize(w.cols(), 0.0);
-                PackedLayer {
-                    w,
-                    b,
-                    outputs: l.outputs,
-                }
-            })
-            .collect();
+        let layers = f32_weights.layers.iter().map(PackedLayer::new).collect();
         Ok(Self {
             layers,
             inputs: f32_weights.inputs,
@@ -251,45 +294,17 @@ impl MlpBf16 {
         let Some(first) = self.layers.first() else {
             return;
         };
-        // Rows up to the next block are zero inputs whose outputs are never read.
         let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
-        let width = first.w.rows();
         let (mut src, mut dst) = (&mut scratch.x, &mut scratch.y);
-        for (r, row) in src[..padded * width].chunks_exact_mut(width).enumerate() {
-            row.fill(0);
-            if r < rows {
-                let input = x[r * self.inputs..(r + 1) * self.inputs]
-                    .iter()
-                    .chain(&self.bias_transform);
-                for (v, &s) in row.iter_mut().zip(input) {
-                    *v = amx::bf16(s);
-                }
-            }
+        let bt = &self.bias_transform;
+        let parts = [(x, self.inputs, self.inputs), (&bt[..], bt.len(), 0)];
+        pack_rows(src, first.w.rows(), padded, rows, &parts);
+        let (hidden, last) = self.layers.split_at(self.layers.len() - 1);
+        for l in hidden {
+            l.relu_bf16(src, padded, dst);
+            std::mem::swap(&mut src, &mut dst);
         }
-        for (i, l) in self.layers.iter().enumerate() {
-            let (k, n, outputs) = (l.w.rows(), l.w.cols(), l.outputs);
-            let a = &src[..padded * k];
-            if i + 1 == self.layers.len() {
-                amx::gemm_blocks(a, k, &l.w, padded, |row, col, block| {
-                    // Only real rows and columns reach `out`.
-                    let cols = outputs.saturating_sub(col).min(amx::BLOCK);
-                    let real = rows.saturating_sub(row).min(amx::BLOCK);
-                    for (r, v) in block.0.chunks_exact(amx::BLOCK).take(real).enumerate() {
-                        let o = &mut out[(row + r) * outputs + col..][..cols];
-                        for ((o, &v), &b) in o.iter_mut().zip(v).zip(&l.b[col..]) {
-                            *o = v + b;
-                        }
-                    }
-                });
-            } else {
-                // Padded columns stay zero (zero weights and bias): the next layer's padded rows.
-                let d = &mut dst[..padded * n];
-                amx::gemm_blocks(a, k, &l.w, padded, |row, col, block| {
-                    amx::bias_relu_bf16(block, &l.b[col..col + amx::BLOCK], &mut d[row * n + col..], n)
-                });
-                std::mem::swap(&mut src, &mut dst);
-            }
-        }
+        last[0].linear(src, padded, rows, out);
     }
 }
 
@@ -422,15 +437,7 @@ impl<T: Float> LstmWeights<T> {
     /// Every row of `scratch` starts from the same state (`h`, `c`: one `hidden`-vector per
     /// layer; empty for zeros).
     pub fn reset_chunk(&self, scratch: &mut LstmScratch<T>, h: &[Vec<T>], c: &[Vec<T>]) {
-        let hd = self.hidden;
-        for l in 0..self.cells.len() {
-            for (state, init) in [(&mut scratch.h[l], h.get(l)), (&mut scratch.c[l], c.get(l))] {
-                match init {
-                    Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
-                    None => state.fill(T::zero()),
-                }
-            }
-        }
+        reset_state(scratch, self.hidden, h, c);
     }
 
     /// Advances the first `x.len() / inputs` rows by one input and writes the head's output,
@@ -458,24 +465,136 @@ impl<T: Float> LstmWeights<T> {
             }
             let z = &mut st.z[..n * 4 * hd];
             gemm(z, &st.xh[..n * width], &cell.w, (n, width, 4 * hd), false, false, false);
-            bias_act(z, &cell.b, false);
-            let (h, c) = (&mut st.h[l], &mut st.c[l]);
-            for r in 0..n {
-                let zr = &z[r * 4 * hd..(r + 1) * 4 * hd];
-                for j in 0..hd {
-                    let i = sigmoid(zr[j]);
-                    let f = sigmoid(zr[hd + j]);
-                    let g = zr[2 * hd + j].tanh_fast();
-                    let o = sigmoid(zr[3 * hd + j]);
-                    let cj = f * c[r * hd + j] + i * g;
-                    c[r * hd + j] = cj;
-                    h[r * hd + j] = o * cj.tanh_fast();
-                }
-            }
+            cell_update(z, 4 * hd, &cell.b, &mut st.h[l][..n * hd], &mut st.c[l][..n * hd]);
         }
         let top = &st.h[self.cells.len() - 1][..n * hd];
         gemm(out, top, &self.head.w, (n, hd, self.head.outputs), false, false, false);
         bias_act(out, &self.head.b, false);
+    }
+}
+
+/// A frozen LSTM in bf16 on AMX tiles ([`Precision::Bf16`]): the gate and head products take
+/// bf16 inputs and weights and sum in f32; the cell state, the gates' nonlinearities and `h` stay
+/// f32 (rounded to bf16 only as the next product's input).
+pub struct LstmBf16 {
+    cells: Vec<PackedLayer>,
+    head: PackedLayer,
+    hidden: usize,
+    inputs: usize,
+    macs_per_row: usize,
+}
+
+/// One thread's recurrent state (f32), bf16 product inputs and f32 gates for up to `rows` rows of
+/// an [`LstmBf16`].
+pub struct LstmBf16Scratch {
+    state: LstmScratch<f32>,
+    xh: Vec<u16>,
+    z: Vec<f32>,
+}
+
+impl LstmBf16Scratch {
+    /// Row `r`'s state: (h, c), one `hidden`-vector per layer.
+    pub fn row_state(&self, r: usize, hidden: usize) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+        self.state.row_state(r, hidden)
+    }
+}
+
+impl LstmBf16 {
+    pub fn new(lstm: &Lstm, params: &Params<f32>) -> Result<Self, NoAmx> {
+        if !amx::available() {
+            return Err(NoAmx);
+        }
+        let f32_weights = LstmWeights::new(lstm, params);
+        Ok(Self {
+            cells: f32_weights.cells.iter().map(PackedLayer::new).collect(),
+            head: PackedLayer::new(&f32_weights.head),
+            hidden: f32_weights.hidden,
+            inputs: f32_weights.inputs(),
+            macs_per_row: f32_weights.macs_per_row(),
+        })
+    }
+
+    pub fn hidden(&self) -> usize {
+        self.hidden
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.head.outputs
+    }
+
+    /// Multiply-adds per row and step of the unpadded model (for GFLOP/s reports).
+    pub fn macs_per_row(&self) -> usize {
+        self.macs_per_row
+    }
+
+    /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
+    pub fn scratch(&self, rows: usize) -> LstmBf16Scratch {
+        let (hd, layers) = (self.hidden, self.cells.len());
+        let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let width = self
+            .cells
+            .iter()
+            .chain([&self.head])
+            .map(|l| l.w.rows())
+            .max()
+            .unwrap_or(0);
+        let gates = self.cells.iter().map(|l| l.w.cols()).max().unwrap_or(0);
+        LstmBf16Scratch {
+            state: LstmScratch {
+                h: vec![vec![0.0; rows * hd]; layers],
+                c: vec![vec![0.0; rows * hd]; layers],
+                xh: vec![],
+                z: vec![],
+                rows,
+            },
+            xh: vec![0; padded * width],
+            z: vec![0.0; padded * gates],
+        }
+    }
+
+    /// Every row of `scratch` starts from the same state (`h`, `c`: one `hidden`-vector per
+    /// layer; empty for zeros).
+    pub fn reset_chunk(&self, scratch: &mut LstmBf16Scratch, h: &[Vec<f32>], c: &[Vec<f32>]) {
+        reset_state(&mut scratch.state, self.hidden, h, c);
+    }
+
+    /// Advances the first `x.len() / inputs` rows by one input and writes the head's output,
+    /// on this thread, without allocating.
+    pub fn step_chunk(&self, scratch: &mut LstmBf16Scratch, x: &[f32], out: &mut [f32]) {
+        let hd = self.hidden;
+        let n = x.len() / self.inputs;
+        let st = &mut scratch.state;
+        assert!(
+            n <= st.rows,
+            "LstmBf16::step_chunk: {n} rows, scratch holds {}",
+            st.rows
+        );
+        let padded = n.div_ceil(amx::BLOCK) * amx::BLOCK;
+        for (l, cell) in self.cells.iter().enumerate() {
+            let (width, ldz) = (cell.w.rows(), cell.w.cols());
+            let (below, this) = st.h.split_at_mut(l);
+            let input: (&[f32], usize, usize) = match below.last() {
+                None => (x, self.inputs, self.inputs),
+                Some(h) => (h, hd, hd),
+            };
+            pack_rows(&mut scratch.xh, width, padded, n, &[input, (&this[0][..], hd, hd)]);
+            let z = &mut scratch.z[..padded * ldz];
+            amx::gemm(z, ldz, &scratch.xh[..padded * width], width, &cell.w, padded);
+            cell_update(
+                z,
+                ldz,
+                &cell.b[..4 * hd],
+                &mut this[0][..n * hd],
+                &mut st.c[l][..n * hd],
+            );
+        }
+        let top = &st.h[self.cells.len() - 1];
+        pack_rows(&mut scratch.xh, self.head.w.rows(), padded, n, &[(top, hd, hd)]);
+        self.head.linear(&scratch.xh, padded, n, out);
     }
 }
 
@@ -531,7 +650,64 @@ impl<T: Float> LstmInference<T> {
     }
 }
 
+/// Sets every row of every layer's (h, c) to `h[l]`, `c[l]` (zeros where absent).
+fn reset_state<T: Float>(scratch: &mut LstmScratch<T>, hd: usize, h: &[Vec<T>], c: &[Vec<T>]) {
+    for l in 0..scratch.h.len() {
+        for (state, init) in [(&mut scratch.h[l], h.get(l)), (&mut scratch.c[l], c.get(l))] {
+            match init {
+                Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
+                None => state.fill(T::zero()),
+            }
+        }
+    }
+}
+
+/// The LSTM cell for the rows of `h` and `c` (each `hidden = bias.len() / 4` wide) from gate
+/// pre-activations `z` (rows of stride `ldz`, the first 4·hidden used: i, f, g, o) plus `bias`:
+/// c ← f·c + i·g, h ← o·tanh(c). In AVX-512 where the CPU has it: the build targets plain x86-64,
+/// and with SSE2 this loop took as long as the cell's GEMM.
+fn cell_update<T: Float>(z: &[T], ldz: usize, bias: &[T], h: &mut [T], c: &mut [T]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F, checked just above.
+        return unsafe { cell_update_avx512(z, ldz, bias, h, c) };
+    }
+    cell_update_body(z, ldz, bias, h, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn cell_update_avx512<T: Float>(z: &[T], ldz: usize, bias: &[T], h: &mut [T], c: &mut [T]) {
+    cell_update_body(z, ldz, bias, h, c)
+}
+
+#[inline(always)]
+fn cell_update_body<T: Float>(z: &[T], ldz: usize, bias: &[T], h: &mut [T], c: &mut [T]) {
+    let hd = bias.len() / 4;
+    let (bi, rest) = bias.split_at(hd);
+    let (bf, rest) = rest.split_at(hd);
+    let (bg, bo) = rest.split_at(hd);
+    for ((zr, hr), cr) in z.chunks(ldz).zip(h.chunks_exact_mut(hd)).zip(c.chunks_exact_mut(hd)) {
+        let (zi, rest) = zr.split_at(hd);
+        let (zf, rest) = rest.split_at(hd);
+        let (zg, zo) = rest.split_at(hd);
+        let gates = zi
+            .iter()
+            .zip(bi)
+            .zip(zf.iter().zip(bf))
+            .zip(zg.iter().zip(bg))
+            .zip(zo.iter().zip(bo));
+        for ((hj, cj), ((((&i, &bi), (&f, &bf)), (&g, &bg)), (&o, &bo))) in hr.iter_mut().zip(cr.iter_mut()).zip(gates)
+        {
+            let cell = sigmoid(f + bf) * *cj + sigmoid(i + bi) * (g + bg).tanh_fast();
+            *cj = cell;
+            *hj = sigmoid(o + bo) * cell.tanh_fast();
+        }
+    }
+}
+
 /// σ(x) = (1 + tanh(x/2)) / 2, on the fast tanh.
+#[inline(always)]
 fn sigmoid<T: Float>(x: T) -> T {
     let half = T::c(0.5);
     half + half * (half * x).tanh_fast()

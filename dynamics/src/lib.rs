@@ -69,6 +69,7 @@ impl Float for f32 {
         out.extend_from_slice(&self.to_le_bytes());
     }
 
+    #[inline(always)]
     fn tanh_fast(self) -> Self {
         kernels::tanh_f32(self)
     }

@@ -1,6 +1,6 @@
 //! Optimizers, normalizer, checkpoints and the tape-free inference path.
 
-use dynamics::infer::{LstmInference, MlpBf16, MlpInference, MlpWeights};
+use dynamics::infer::{LstmBf16, LstmInference, LstmWeights, MlpBf16, MlpInference, MlpWeights};
 use dynamics::kernels::amx;
 use dynamics::optim::{clip_by_global_norm, clip_by_value, Adam};
 use dynamics::{Checkpoint, CheckpointError, Lstm, Mlp, Normalizer, Params, Tensor, Var};
@@ -285,6 +285,50 @@ fn bf16_mlp_stays_within_bf16_rounding_of_f32() {
             "{rows} rows: bf16 error {err} on outputs of norm {scale}"
         );
         assert!(got.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn bf16_lstm_stays_within_bf16_rounding_of_f32_over_a_horizon() {
+    if !amx_or_skip() {
+        return;
+    }
+    let rng = &mut StdRng::seed_from_u64(8);
+    // The planning shape (2 × 256) and one whose widths are not multiples of a tile (2 × 20).
+    for hd in [256, 20] {
+        let lstm = Lstm::new(26, hd, 2, 20);
+        let params: Params<f32> = lstm.init(rng);
+        let exact = LstmWeights::new(&lstm, &params);
+        let fast = LstmBf16::new(&lstm, &params).unwrap();
+        assert_eq!(
+            (fast.inputs(), fast.outputs(), fast.macs_per_row()),
+            (exact.inputs(), exact.outputs(), exact.macs_per_row())
+        );
+        let rows = 40;
+        let (mut se, mut sf) = (exact.scratch(rows), fast.scratch(rows));
+        let h0: Vec<Vec<f32>> = (0..2).map(|_| random(rng, (1, hd)).data().to_vec()).collect();
+        exact.reset_chunk(&mut se, &h0, &h0);
+        fast.reset_chunk(&mut sf, &h0, &h0);
+        for t in 0..15 {
+            let x = random(rng, (rows, 26));
+            let (mut want, mut got) = (vec![0.0; rows * 20], vec![0.0; rows * 20]);
+            exact.step_chunk(&mut se, x.data(), &mut want);
+            fast.step_chunk(&mut sf, x.data(), &mut got);
+            let scale = want.iter().map(|v| v * v).sum::<f32>().sqrt();
+            let err = want
+                .iter()
+                .zip(&got)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f32>()
+                .sqrt();
+            assert!(
+                err < 1e-2 * scale,
+                "hidden {hd}, step {t}: bf16 error {err} on outputs of norm {scale}"
+            );
+        }
+        let ((he, _), (hf, _)) = (se.row_state(3, hd), sf.row_state(3, hd));
+        let drift = he[1].iter().zip(&hf[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(drift < 5e-3, "hidden {hd}: the state drifted by {drift} in 15 steps");
     }
 }
 

@@ -31,6 +31,7 @@ fn detect() -> bool {
     amx_bf16
         && amx_tile
         && std::arch::is_x86_feature_detected!("avx512bf16")
+        && std::arch::is_x86_feature_detected!("avx512bw")
         && unsafe { libc::syscall(libc::SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) } == 0
 }
 
@@ -54,6 +55,21 @@ pub fn bf16(x: f32) -> u16 {
 #[inline(always)]
 pub fn f32_of(b: u16) -> f32 {
     f32::from_bits((b as u32) << 16)
+}
+
+/// `dst = bf16(src)`, vectorized with AVX-512 (which [`available`] implies).
+pub fn to_bf16(dst: &mut [u16], src: &[f32]) {
+    assert!(available(), "amx::to_bf16: this CPU or OS has no AMX-BF16 tiles");
+    assert_eq!(dst.len(), src.len());
+    // SAFETY: `available` checked AVX-512BW.
+    unsafe { to_bf16_avx512(dst, src) }
+}
+
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn to_bf16_avx512(dst: &mut [u16], src: &[f32]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = bf16(s);
+    }
 }
 
 /// The right-hand matrix of [`gemm`], rounded to bf16, zero-padded to multiples of [`BLOCK`] and
