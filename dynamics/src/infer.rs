@@ -369,22 +369,38 @@ pub struct LstmWeights<T: Float> {
     hidden: usize,
 }
 
-/// One thread's recurrent state (h and c per layer) and gate scratch for up to `rows` rows.
-pub struct LstmScratch<T> {
+/// One thread's recurrent state (h and c per layer), the gates' products' input `[x, h]` (in
+/// `B`: `T`, or bf16 bits for [`LstmBf16`]) and the gates for up to `rows` rows.
+pub struct LstmScratch<T, B = T> {
     h: Vec<Vec<T>>,
     c: Vec<Vec<T>>,
-    xh: Vec<T>,
+    xh: Vec<B>,
     z: Vec<T>,
     rows: usize,
 }
 
-impl<T: Float> LstmScratch<T> {
+impl<T: Float, B> LstmScratch<T, B> {
     /// Row `r`'s state: (h, c), one `hidden`-vector per layer.
     pub fn row_state(&self, r: usize, hidden: usize) -> (Vec<Vec<T>>, Vec<Vec<T>>) {
         let pick = |v: &Vec<Vec<T>>| v.iter().map(|l| l[r * hidden..(r + 1) * hidden].to_vec()).collect();
         (pick(&self.h), pick(&self.c))
     }
+
+    /// Sets every row of every layer's (h, c) to `h[l]`, `c[l]` (zeros where absent).
+    fn reset(&mut self, hd: usize, h: &[Vec<T>], c: &[Vec<T>]) {
+        for l in 0..self.h.len() {
+            for (state, init) in [(&mut self.h[l], h.get(l)), (&mut self.c[l], c.get(l))] {
+                match init {
+                    Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
+                    None => state.fill(T::zero()),
+                }
+            }
+        }
+    }
 }
+
+/// An [`LstmBf16`]'s scratch: f32 state and gates, bf16 product inputs.
+pub type LstmBf16Scratch = LstmScratch<f32, u16>;
 
 impl<T: Float> LstmWeights<T> {
     pub fn new(lstm: &Lstm, params: &Params<T>) -> Self {
@@ -437,7 +453,7 @@ impl<T: Float> LstmWeights<T> {
     /// Every row of `scratch` starts from the same state (`h`, `c`: one `hidden`-vector per
     /// layer; empty for zeros).
     pub fn reset_chunk(&self, scratch: &mut LstmScratch<T>, h: &[Vec<T>], c: &[Vec<T>]) {
-        reset_state(scratch, self.hidden, h, c);
+        scratch.reset(self.hidden, h, c);
     }
 
     /// Advances the first `x.len() / inputs` rows by one input and writes the head's output,
@@ -484,21 +500,6 @@ pub struct LstmBf16 {
     macs_per_row: usize,
 }
 
-/// One thread's recurrent state (f32), bf16 product inputs and f32 gates for up to `rows` rows of
-/// an [`LstmBf16`].
-pub struct LstmBf16Scratch {
-    state: LstmScratch<f32>,
-    xh: Vec<u16>,
-    z: Vec<f32>,
-}
-
-impl LstmBf16Scratch {
-    /// Row `r`'s state: (h, c), one `hidden`-vector per layer.
-    pub fn row_state(&self, r: usize, hidden: usize) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
-        self.state.row_state(r, hidden)
-    }
-}
-
 impl LstmBf16 {
     pub fn new(lstm: &Lstm, params: &Params<f32>) -> Result<Self, NoAmx> {
         if !amx::available() {
@@ -543,31 +544,26 @@ impl LstmBf16 {
             .max()
             .unwrap_or(0);
         let gates = self.cells.iter().map(|l| l.w.cols()).max().unwrap_or(0);
-        LstmBf16Scratch {
-            state: LstmScratch {
-                h: vec![vec![0.0; rows * hd]; layers],
-                c: vec![vec![0.0; rows * hd]; layers],
-                xh: vec![],
-                z: vec![],
-                rows,
-            },
+        LstmScratch {
+            h: vec![vec![0.0; rows * hd]; layers],
+            c: vec![vec![0.0; rows * hd]; layers],
             xh: vec![0; padded * width],
             z: vec![0.0; padded * gates],
+            rows,
         }
     }
 
     /// Every row of `scratch` starts from the same state (`h`, `c`: one `hidden`-vector per
     /// layer; empty for zeros).
     pub fn reset_chunk(&self, scratch: &mut LstmBf16Scratch, h: &[Vec<f32>], c: &[Vec<f32>]) {
-        reset_state(&mut scratch.state, self.hidden, h, c);
+        scratch.reset(self.hidden, h, c);
     }
 
     /// Advances the first `x.len() / inputs` rows by one input and writes the head's output,
     /// on this thread, without allocating.
-    pub fn step_chunk(&self, scratch: &mut LstmBf16Scratch, x: &[f32], out: &mut [f32]) {
+    pub fn step_chunk(&self, st: &mut LstmBf16Scratch, x: &[f32], out: &mut [f32]) {
         let hd = self.hidden;
         let n = x.len() / self.inputs;
-        let st = &mut scratch.state;
         assert!(
             n <= st.rows,
             "LstmBf16::step_chunk: {n} rows, scratch holds {}",
@@ -581,9 +577,9 @@ impl LstmBf16 {
                 None => (x, self.inputs, self.inputs),
                 Some(h) => (h, hd, hd),
             };
-            pack_rows(&mut scratch.xh, width, padded, n, &[input, (&this[0][..], hd, hd)]);
-            let z = &mut scratch.z[..padded * ldz];
-            amx::gemm(z, ldz, &scratch.xh[..padded * width], width, &cell.w, padded);
+            pack_rows(&mut st.xh, width, padded, n, &[input, (&this[0][..], hd, hd)]);
+            let z = &mut st.z[..padded * ldz];
+            amx::gemm(z, ldz, &st.xh[..padded * width], width, &cell.w, padded);
             cell_update(
                 z,
                 ldz,
@@ -593,8 +589,8 @@ impl LstmBf16 {
             );
         }
         let top = &st.h[self.cells.len() - 1];
-        pack_rows(&mut scratch.xh, self.head.w.rows(), padded, n, &[(top, hd, hd)]);
-        self.head.linear(&scratch.xh, padded, n, out);
+        pack_rows(&mut st.xh, self.head.w.rows(), padded, n, &[(top, hd, hd)]);
+        self.head.linear(&st.xh, padded, n, out);
     }
 }
 
@@ -647,18 +643,6 @@ impl<T: Float> LstmInference<T> {
             .zip(out.par_chunks_mut(chunk_rows * outputs))
             .zip(self.chunks.par_iter_mut())
             .for_each(|((x, out), st)| weights.step_chunk(st, x, out));
-    }
-}
-
-/// Sets every row of every layer's (h, c) to `h[l]`, `c[l]` (zeros where absent).
-fn reset_state<T: Float>(scratch: &mut LstmScratch<T>, hd: usize, h: &[Vec<T>], c: &[Vec<T>]) {
-    for l in 0..scratch.h.len() {
-        for (state, init) in [(&mut scratch.h[l], h.get(l)), (&mut scratch.c[l], c.get(l))] {
-            match init {
-                Some(v) => state.chunks_exact_mut(hd).for_each(|row| row.copy_from_slice(v)),
-                None => state.fill(T::zero()),
-            }
-        }
     }
 }
 
