@@ -1,7 +1,8 @@
 //! bf16 matrix products on Intel AMX tiles (Sapphire Rapids and later): `c = a · b` with `a` and
 //! `b` rounded to bf16 and every product summed in f32. One `tdpbf16ps` is a 16×32 by 32×16
 //! product, so a core runs several times the f32 AVX-512 GEMM's rate. Only the opt-in bf16
-//! planning path uses it ([`crate::infer::MlpBf16`]); training and f32 inference never do.
+//! planning path uses it ([`crate::infer::MlpBf16`], [`crate::infer::LstmBf16`]); training and f32
+//! inference never do.
 
 use std::sync::OnceLock;
 
@@ -62,14 +63,7 @@ pub fn to_bf16(dst: &mut [u16], src: &[f32]) {
     assert!(available(), "amx::to_bf16: this CPU or OS has no AMX-BF16 tiles");
     assert_eq!(dst.len(), src.len());
     // SAFETY: `available` checked AVX-512BW.
-    unsafe { to_bf16_avx512(dst, src) }
-}
-
-#[target_feature(enable = "avx512f,avx512bw")]
-unsafe fn to_bf16_avx512(dst: &mut [u16], src: &[f32]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        *d = bf16(s);
-    }
+    unsafe { x86::to_bf16_avx512(dst, src) }
 }
 
 /// The right-hand matrix of [`gemm`], rounded to bf16, zero-padded to multiples of [`BLOCK`] and
@@ -164,7 +158,7 @@ pub fn gemm_blocks(a: &[u16], lda: usize, b: &Packed, m: usize, mut epilogue: im
     // SAFETY: the tiles are available (checked), and every tile load stays inside `a` and
     // `b.data` by the bounds just asserted (a tile reads 16 rows of 64 bytes from a block corner);
     // stores go to a local block.
-    unsafe { gemm_tiles(a.as_ptr(), lda, b, m, &mut epilogue) }
+    unsafe { x86::gemm_tiles(a.as_ptr(), lda, b, m, &mut epilogue) }
 }
 
 /// `c[i][j] = Σ_k a[i][k] · b[k][j]` for `i < m`, `j < b.cols()`, `k < b.rows()`, on row-major
@@ -190,85 +184,116 @@ pub fn bias_relu_bf16(block: &Block, bias: &[f32], dst: &mut [u16], ldd: usize) 
     assert!(available(), "amx::bias_relu_bf16: this CPU or OS has no AMX-BF16 tiles");
     assert!(bias.len() == BLOCK && dst.len() >= (BLOCK - 1) * ldd + BLOCK);
     // SAFETY: `available` checked AVX512-BF16 (which implies AVX-512F).
-    unsafe { bias_relu_bf16_avx512(block, bias, dst, ldd) }
+    unsafe { x86::bias_relu_bf16_avx512(block, bias, dst, ldd) }
 }
 
-#[target_feature(enable = "avx512f,avx512bf16")]
-unsafe fn bias_relu_bf16_avx512(block: &Block, bias: &[f32], dst: &mut [u16], ldd: usize) {
-    use std::arch::x86_64::*;
-    let zero = _mm512_setzero_ps();
-    let (b0, b1) = (_mm512_loadu_ps(bias.as_ptr()), _mm512_loadu_ps(bias.as_ptr().add(16)));
-    for i in 0..BLOCK {
-        let src = block.0.as_ptr().add(i * BLOCK);
-        let lo = _mm512_max_ps(_mm512_add_ps(_mm512_load_ps(src), b0), zero);
-        let hi = _mm512_max_ps(_mm512_add_ps(_mm512_load_ps(src.add(16)), b1), zero);
-        // Rounds to nearest even, as `bf16`.
-        let packed = _mm512_cvtne2ps_pbh(hi, lo);
-        _mm512_storeu_si512(
-            dst.as_mut_ptr().add(i * ldd) as *mut __m512i,
-            std::mem::transmute::<__m512bh, __m512i>(packed),
-        );
-    }
-}
-
+/// The instructions themselves; each function's caller has checked [`available`].
 #[cfg(target_arch = "x86_64")]
-unsafe fn gemm_tiles(a: *const u16, lda: usize, b: &Packed, m: usize, epilogue: &mut impl FnMut(usize, usize, &Block)) {
-    use std::arch::asm;
-    let steps = b.rows / BLOCK;
-    let (sa, sb, sc) = (lda * 2, 64usize, BLOCK * 4);
-    let mut block = Block([0.0; BLOCK * BLOCK]);
-    asm!("ldtilecfg [{0}]", in(reg) &CONFIG as *const TileConfig);
-    for pass in (0..m).step_by(ROWS_PER_PASS) {
-        let pass_end = (pass + ROWS_PER_PASS).min(m);
-        for nb in 0..b.cols / BLOCK {
-            // The two 16-column tiles of this column block, each `steps` KB.
-            let b0 = b.data.as_ptr().add(2 * nb * steps * 512);
-            let b1 = b0.add(steps * 512);
-            for mb in (pass..pass_end).step_by(BLOCK) {
-                let a0 = a.add(mb * lda);
-                let a1 = a0.add(16 * lda);
-                asm!("tilezero tmm0", "tilezero tmm1", "tilezero tmm2", "tilezero tmm3");
-                for s in 0..steps {
-                    asm!(
-                        "tileloadd tmm4, [{a0} + {sa}*1]",
-                        "tileloadd tmm5, [{a1} + {sa}*1]",
-                        "tileloadd tmm6, [{b0} + {sb}*1]",
-                        "tileloadd tmm7, [{b1} + {sb}*1]",
-                        "tdpbf16ps tmm0, tmm4, tmm6",
-                        "tdpbf16ps tmm1, tmm4, tmm7",
-                        "tdpbf16ps tmm2, tmm5, tmm6",
-                        "tdpbf16ps tmm3, tmm5, tmm7",
-                        a0 = in(reg) a0.add(s * BLOCK),
-                        a1 = in(reg) a1.add(s * BLOCK),
-                        b0 = in(reg) b0.add(s * 512),
-                        b1 = in(reg) b1.add(s * 512),
-                        sa = in(reg) sa,
-                        sb = in(reg) sb,
-                        options(nostack, readonly),
-                    );
-                }
-                let c0 = block.0.as_mut_ptr();
-                asm!(
-                    "tilestored [{c0} + {sc}*1], tmm0",
-                    "tilestored [{c1} + {sc}*1], tmm1",
-                    "tilestored [{c2} + {sc}*1], tmm2",
-                    "tilestored [{c3} + {sc}*1], tmm3",
-                    c0 = in(reg) c0,
-                    c1 = in(reg) c0.add(16),
-                    c2 = in(reg) c0.add(16 * BLOCK),
-                    c3 = in(reg) c0.add(16 * BLOCK + 16),
-                    sc = in(reg) sc,
-                    options(nostack),
-                );
-                epilogue(mb, nb * BLOCK, &block);
-            }
+mod x86 {
+    use super::{bf16, Block, Packed, TileConfig, BLOCK, CONFIG, ROWS_PER_PASS};
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx512f,avx512bw")]
+    pub unsafe fn to_bf16_avx512(dst: &mut [u16], src: &[f32]) {
+        for (d, &s) in dst.iter_mut().zip(src) {
+            *d = bf16(s);
         }
     }
-    // Hands the tile state back, so context switches stop saving it.
-    asm!("tilerelease", options(nostack, nomem));
+
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub unsafe fn bias_relu_bf16_avx512(block: &Block, bias: &[f32], dst: &mut [u16], ldd: usize) {
+        let zero = _mm512_setzero_ps();
+        let (b0, b1) = (_mm512_loadu_ps(bias.as_ptr()), _mm512_loadu_ps(bias.as_ptr().add(16)));
+        for i in 0..BLOCK {
+            let src = block.0.as_ptr().add(i * BLOCK);
+            let lo = _mm512_max_ps(_mm512_add_ps(_mm512_load_ps(src), b0), zero);
+            let hi = _mm512_max_ps(_mm512_add_ps(_mm512_load_ps(src.add(16)), b1), zero);
+            // Rounds to nearest even, as `bf16`.
+            let packed = _mm512_cvtne2ps_pbh(hi, lo);
+            _mm512_storeu_si512(
+                dst.as_mut_ptr().add(i * ldd) as *mut __m512i,
+                std::mem::transmute::<__m512bh, __m512i>(packed),
+            );
+        }
+    }
+
+    pub unsafe fn gemm_tiles(
+        a: *const u16,
+        lda: usize,
+        b: &Packed,
+        m: usize,
+        epilogue: &mut impl FnMut(usize, usize, &Block),
+    ) {
+        use std::arch::asm;
+        let steps = b.rows / BLOCK;
+        let (sa, sb, sc) = (lda * 2, 64usize, BLOCK * 4);
+        let mut block = Block([0.0; BLOCK * BLOCK]);
+        asm!("ldtilecfg [{0}]", in(reg) &CONFIG as *const TileConfig);
+        for pass in (0..m).step_by(ROWS_PER_PASS) {
+            let pass_end = (pass + ROWS_PER_PASS).min(m);
+            for nb in 0..b.cols / BLOCK {
+                // The two 16-column tiles of this column block, each `steps` KB.
+                let b0 = b.data.as_ptr().add(2 * nb * steps * 512);
+                let b1 = b0.add(steps * 512);
+                for mb in (pass..pass_end).step_by(BLOCK) {
+                    let a0 = a.add(mb * lda);
+                    let a1 = a0.add(16 * lda);
+                    asm!("tilezero tmm0", "tilezero tmm1", "tilezero tmm2", "tilezero tmm3");
+                    for s in 0..steps {
+                        asm!(
+                            "tileloadd tmm4, [{a0} + {sa}*1]",
+                            "tileloadd tmm5, [{a1} + {sa}*1]",
+                            "tileloadd tmm6, [{b0} + {sb}*1]",
+                            "tileloadd tmm7, [{b1} + {sb}*1]",
+                            "tdpbf16ps tmm0, tmm4, tmm6",
+                            "tdpbf16ps tmm1, tmm4, tmm7",
+                            "tdpbf16ps tmm2, tmm5, tmm6",
+                            "tdpbf16ps tmm3, tmm5, tmm7",
+                            a0 = in(reg) a0.add(s * BLOCK),
+                            a1 = in(reg) a1.add(s * BLOCK),
+                            b0 = in(reg) b0.add(s * 512),
+                            b1 = in(reg) b1.add(s * 512),
+                            sa = in(reg) sa,
+                            sb = in(reg) sb,
+                            options(nostack, readonly),
+                        );
+                    }
+                    let c0 = block.0.as_mut_ptr();
+                    asm!(
+                        "tilestored [{c0} + {sc}*1], tmm0",
+                        "tilestored [{c1} + {sc}*1], tmm1",
+                        "tilestored [{c2} + {sc}*1], tmm2",
+                        "tilestored [{c3} + {sc}*1], tmm3",
+                        c0 = in(reg) c0,
+                        c1 = in(reg) c0.add(16),
+                        c2 = in(reg) c0.add(16 * BLOCK),
+                        c3 = in(reg) c0.add(16 * BLOCK + 16),
+                        sc = in(reg) sc,
+                        options(nostack),
+                    );
+                    epilogue(mb, nb * BLOCK, &block);
+                }
+            }
+        }
+        // Hands the tile state back, so context switches stop saving it.
+        asm!("tilerelease", options(nostack, nomem));
+    }
 }
 
+/// AMX exists only on x86_64: [`available`] is false elsewhere, so none of these is reached.
 #[cfg(not(target_arch = "x86_64"))]
-unsafe fn gemm_tiles(_: *const u16, _: usize, _: &Packed, _: usize, _: &mut impl FnMut(usize, usize, &Block)) {
-    unreachable!("amx::gemm: AMX exists only on x86_64")
+mod x86 {
+    use super::{Block, Packed};
+
+    pub unsafe fn to_bf16_avx512(_: &mut [u16], _: &[f32]) {
+        unreachable!()
+    }
+
+    pub unsafe fn bias_relu_bf16_avx512(_: &Block, _: &[f32], _: &mut [u16], _: usize) {
+        unreachable!()
+    }
+
+    pub unsafe fn gemm_tiles(_: *const u16, _: usize, _: &Packed, _: usize, _: &mut impl FnMut(usize, usize, &Block)) {
+        unreachable!()
+    }
 }
