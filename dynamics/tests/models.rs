@@ -165,6 +165,12 @@ fn mlp_inference_equals_the_graph_forward() {
     }
 }
 
+/// ‖got − want‖ / ‖want‖.
+fn relative_error(got: &[f32], want: &[f32]) -> f32 {
+    let norm = |v: &mut dyn Iterator<Item = f32>| v.map(|x| x * x).sum::<f32>().sqrt();
+    norm(&mut got.iter().zip(want).map(|(a, b)| a - b)) / norm(&mut want.iter().copied())
+}
+
 /// AMX exists only on recent Intel CPUs; elsewhere the bf16 tests have nothing to run.
 fn amx_or_skip() -> bool {
     if !amx::available() {
@@ -271,19 +277,10 @@ fn bf16_mlp_stays_within_bf16_rounding_of_f32() {
         let (mut want, mut got) = (vec![0.0; rows * 20], vec![0.0; rows * 20]);
         exact.forward_chunk(&mut se, x.data(), &mut want);
         fast.forward_chunk(&mut sf, x.data(), &mut got);
-        let scale = want.iter().map(|v| v * v).sum::<f32>().sqrt();
-        let err = want
-            .iter()
-            .zip(&got)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f32>()
-            .sqrt();
         // Four layers, each rounding its input and weights to 8 bits of mantissa (2⁻⁹ relative):
         // a few parts in a thousand in all. A packing or padding mistake is off by order one.
-        assert!(
-            err < 1e-2 * scale,
-            "{rows} rows: bf16 error {err} on outputs of norm {scale}"
-        );
+        let err = relative_error(&got, &want);
+        assert!(err < 1e-2, "{rows} rows: bf16 is off by {err} of the outputs' norm");
         assert!(got.iter().all(|v| v.is_finite()));
     }
 }
@@ -314,16 +311,10 @@ fn bf16_lstm_stays_within_bf16_rounding_of_f32_over_a_horizon() {
             let (mut want, mut got) = (vec![0.0; rows * 20], vec![0.0; rows * 20]);
             exact.step_chunk(&mut se, x.data(), &mut want);
             fast.step_chunk(&mut sf, x.data(), &mut got);
-            let scale = want.iter().map(|v| v * v).sum::<f32>().sqrt();
-            let err = want
-                .iter()
-                .zip(&got)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f32>()
-                .sqrt();
+            let err = relative_error(&got, &want);
             assert!(
-                err < 1e-2 * scale,
-                "hidden {hd}, step {t}: bf16 error {err} on outputs of norm {scale}"
+                err < 1e-2,
+                "hidden {hd}, step {t}: bf16 is off by {err} of the outputs' norm"
             );
         }
         let ((he, _), (hf, _)) = (se.row_state(3, hd), sf.row_state(3, hd));
