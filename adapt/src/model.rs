@@ -121,13 +121,6 @@ impl MlpDynamics {
         assert_eq!(outputs, scaling.s(), "MlpDynamics: the MLP's outputs are not the state");
         Ok(Self { net, scaling, act })
     }
-
-    pub fn precision(&self) -> Precision {
-        match self.net {
-            FrozenMlp::F32(_) => Precision::F32,
-            FrozenMlp::Bf16(_) => Precision::Bf16,
-        }
-    }
 }
 
 impl FrozenMlp {
