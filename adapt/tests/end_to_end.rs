@@ -175,4 +175,19 @@ fn rbac_hidden_state_lowers_the_model_error_after_warm_up() {
         post < pre,
         "RBAC's episode state: median error {post} is not below the zero state's {pre}"
     );
+    // Planned in bf16 (AMX), the hidden state still carries what the episode taught it.
+    if amx::available() {
+        let bf16 = Config {
+            mpc: adapt::config::MpcConfig {
+                precision: Precision::Bf16,
+                ..cfg.mpc.clone()
+            },
+            ..cfg.clone()
+        };
+        let (pre, post, _) = medians(&loaded, &bf16, suite::test_task('a').unwrap().schedule, 1);
+        assert!(
+            post < pre,
+            "bf16 RBAC: median error {post} is not below the zero state's {pre}"
+        );
+    }
 }
