@@ -126,7 +126,7 @@ pub struct RolloutOutcome {
 
 pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
     let (learner, ck) = Learner::load(&spec.checkpoint, None)?;
-    let cfg: Config = ck.meta("config")?;
+    let mut cfg: Config = ck.meta("config")?;
     let (env_kind, schedule, label) = match (spec.task, &spec.schedule) {
         (Some(id), _) => {
             let t = suite::test_task(id).with_context(|| format!("no test task ({id}); `limber tasks` lists them"))?;
@@ -152,7 +152,8 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         kind: spec.rule.unwrap_or(learner.rule.kind),
         ..learner.rule.clone()
     };
-    let precision = spec.precision.unwrap_or(cfg.mpc.precision);
+    cfg.mpc.precision = spec.precision.unwrap_or(cfg.mpc.precision);
+    let precision = cfg.mpc.precision;
     if precision == Precision::Bf16 && !amx::available() {
         bail!("{}", NoAmx);
     }
@@ -183,7 +184,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         rollout.records.iter().map(f).sum::<f64>() / rollout.records.len().max(1) as f64
     };
     let md = format!(
-        "# Rollout\n\n- checkpoint: `{}`\n- env: {env_kind}, {label}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: random shooting {} × {}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
+        "# Rollout\n\n- checkpoint: `{}`\n- env: {env_kind}, {label}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: random shooting {} × {} in {precision}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
         spec.checkpoint.display(),
         rule.kind,
         rule.alpha,
