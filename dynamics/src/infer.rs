@@ -243,8 +243,8 @@ pub struct MlpBf16 {
 
 /// One thread's bf16 activations for up to `rows` rows of an [`MlpBf16`].
 pub struct MlpBf16Scratch {
-    x: Vec<u16>,
-    y: Vec<u16>,
+    x: amx::Buffer,
+    y: amx::Buffer,
     rows: usize,
 }
 
@@ -286,8 +286,8 @@ impl MlpBf16 {
             .max()
             .unwrap_or(0);
         MlpBf16Scratch {
-            x: vec![0; padded * width],
-            y: vec![0; padded * width],
+            x: amx::Buffer::zeros(padded * width),
+            y: amx::Buffer::zeros(padded * width),
             rows,
         }
     }
@@ -378,17 +378,17 @@ pub struct LstmWeights<T: Float> {
     hidden: usize,
 }
 
-/// One thread's recurrent state (h and c per layer), the gates' products' input `[x, h]` (in
-/// `B`: `T`, or bf16 bits for [`LstmBf16`]) and the gates for up to `rows` rows.
-pub struct LstmScratch<T, B = T> {
+/// One thread's recurrent state (h and c per layer), the gates' products' input `[x, h]` (a
+/// `Vec<T>`, or an [`amx::Buffer`] of bf16 for [`LstmBf16`]) and the gates for up to `rows` rows.
+pub struct LstmScratch<T, X = Vec<T>> {
     h: Vec<Vec<T>>,
     c: Vec<Vec<T>>,
-    xh: Vec<B>,
+    xh: X,
     z: Vec<T>,
     rows: usize,
 }
 
-impl<T: Float, B> LstmScratch<T, B> {
+impl<T: Float, X> LstmScratch<T, X> {
     /// Row `r`'s state: (h, c), one `hidden`-vector per layer.
     pub fn row_state(&self, r: usize, hidden: usize) -> (Vec<Vec<T>>, Vec<Vec<T>>) {
         let pick = |v: &Vec<Vec<T>>| v.iter().map(|l| l[r * hidden..(r + 1) * hidden].to_vec()).collect();
@@ -409,7 +409,7 @@ impl<T: Float, B> LstmScratch<T, B> {
 }
 
 /// An [`LstmBf16`]'s scratch: f32 state and gates, bf16 product inputs.
-pub type LstmBf16Scratch = LstmScratch<f32, u16>;
+pub type LstmBf16Scratch = LstmScratch<f32, amx::Buffer>;
 
 impl<T: Float> LstmWeights<T> {
     pub fn new(lstm: &Lstm, params: &Params<T>) -> Self {
@@ -556,7 +556,7 @@ impl LstmBf16 {
         LstmScratch {
             h: vec![vec![0.0; rows * hd]; layers],
             c: vec![vec![0.0; rows * hd]; layers],
-            xh: vec![0; padded * width],
+            xh: amx::Buffer::zeros(padded * width),
             z: vec![0.0; padded * gates],
             rows,
         }

@@ -66,12 +66,50 @@ pub fn to_bf16(dst: &mut [u16], src: &[f32]) {
     unsafe { x86::to_bf16_avx512(dst, src) }
 }
 
+/// A zeroed buffer of bf16 bits that starts on a 64-byte boundary, so that every tile row of a
+/// matrix whose width is a multiple of 32 is one cache line. (From the system allocator a `Vec`
+/// starts 16 bytes into a line; every tile row then spans two, and the bf16 plan took 2.2× as long.)
+#[derive(Clone)]
+pub struct Buffer {
+    lines: Vec<Line>,
+    len: usize,
+}
+
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([u16; 32]);
+
+impl Buffer {
+    pub fn zeros(len: usize) -> Self {
+        Self {
+            lines: vec![Line([0; 32]); len.div_ceil(32)],
+            len,
+        }
+    }
+}
+
+impl std::ops::Deref for Buffer {
+    type Target = [u16];
+
+    fn deref(&self) -> &[u16] {
+        // SAFETY: `lines` holds at least `len` contiguous u16 values (a Line is 32 of them, no padding).
+        unsafe { std::slice::from_raw_parts(self.lines.as_ptr().cast(), self.len) }
+    }
+}
+
+impl std::ops::DerefMut for Buffer {
+    fn deref_mut(&mut self) -> &mut [u16] {
+        // SAFETY: as in `deref`, and `&mut self` makes this the only view.
+        unsafe { std::slice::from_raw_parts_mut(self.lines.as_mut_ptr().cast(), self.len) }
+    }
+}
+
 /// The right-hand matrix of [`gemm`], rounded to bf16, zero-padded to multiples of [`BLOCK`] and
 /// laid out as `tdpbf16ps` reads it: per 16-column tile and 32-row step, 16 rows of
 /// (row pair × 16 columns) interleaved, 1 KB contiguous.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct Packed {
-    data: Vec<u16>,
+    data: Buffer,
     rows: usize,
     cols: usize,
 }
@@ -91,7 +129,7 @@ impl Packed {
         );
         let (pr, pc) = (round_up(rows), round_up(cols));
         let steps = pr / BLOCK;
-        let mut data = vec![0u16; pr * pc];
+        let mut data = Buffer::zeros(pr * pc);
         for k in 0..rows {
             for n in 0..cols {
                 let (tile, col) = (n / 16, n % 16);
