@@ -196,7 +196,7 @@ pub fn gemm_blocks(a: &[u16], lda: usize, b: &Packed, m: usize, mut epilogue: im
     // SAFETY: the tiles are available (checked), and every tile load stays inside `a` and
     // `b.data` by the bounds just asserted (a tile reads 16 rows of 64 bytes from a block corner);
     // stores go to a local block.
-    unsafe { x86::gemm_tiles(a.as_ptr(), lda, b, m, &mut epilogue) }
+    unsafe { x86::gemm_tiles(a.as_ptr(), lda, b, m, None, &mut epilogue) }
 }
 
 /// `c[i][j] = Σ_k a[i][k] · b[k][j]` for `i < m`, `j < b.cols()`, `k < b.rows()`, on row-major
@@ -208,11 +208,20 @@ pub fn gemm(c: &mut [f32], ldc: usize, a: &[u16], lda: usize, b: &Packed, m: usi
         "amx::gemm: c holds {} values",
         c.len()
     );
-    gemm_blocks(a, lda, b, m, |row, col, block| {
-        for (i, src) in block.0.chunks_exact(BLOCK).enumerate() {
-            c[(row + i) * ldc + col..][..BLOCK].copy_from_slice(src);
-        }
-    });
+    assert!(available(), "amx::gemm: this CPU or OS has no AMX-BF16 tiles");
+    assert_eq!(m % BLOCK, 0, "amx::gemm: {m} rows, not a multiple of {BLOCK}");
+    assert!(lda >= b.rows, "amx::gemm: row stride {lda} below the width {}", b.rows);
+    if m == 0 {
+        return;
+    }
+    assert!(
+        a.len() >= (m - 1) * lda + b.rows,
+        "amx::gemm: a holds {} values",
+        a.len()
+    );
+    // SAFETY: as in `gemm_blocks`; the tiles are stored straight into `c`, inside it by the
+    // bound asserted above (a tile writes 16 rows of 64 bytes from a block corner).
+    unsafe { x86::gemm_tiles(a.as_ptr(), lda, b, m, Some((c.as_mut_ptr(), ldc)), &mut |_, _, _| {}) }
 }
 
 /// Writes `bf16(relu(block + bias))` (`bias`: the block's 32 columns) to `dst[i * ldd..][..32]`
@@ -255,16 +264,19 @@ mod x86 {
         }
     }
 
+    /// Stores each 32×32 block into `c` (pointer, row stride) when given, else hands it to
+    /// `epilogue` from a local block.
     pub unsafe fn gemm_tiles(
         a: *const u16,
         lda: usize,
         b: &Packed,
         m: usize,
+        c: Option<(*mut f32, usize)>,
         epilogue: &mut impl FnMut(usize, usize, &Block),
     ) {
         use std::arch::asm;
         let steps = b.rows / BLOCK;
-        let (sa, sb, sc) = (lda * 2, 64usize, BLOCK * 4);
+        let (sa, sb) = (lda * 2, 64usize);
         let mut block = Block([0.0; BLOCK * BLOCK]);
         asm!("ldtilecfg [{0}]", in(reg) &CONFIG as *const TileConfig);
         for pass in (0..m).step_by(ROWS_PER_PASS) {
@@ -296,7 +308,11 @@ mod x86 {
                             options(nostack, readonly),
                         );
                     }
-                    let c0 = block.0.as_mut_ptr();
+                    let (c0, ldc) = match c {
+                        Some((c, ldc)) => (c.add(mb * ldc + nb * BLOCK), ldc),
+                        None => (block.0.as_mut_ptr(), BLOCK),
+                    };
+                    let sc = ldc * 4;
                     asm!(
                         "tilestored [{c0} + {sc}*1], tmm0",
                         "tilestored [{c1} + {sc}*1], tmm1",
@@ -304,12 +320,14 @@ mod x86 {
                         "tilestored [{c3} + {sc}*1], tmm3",
                         c0 = in(reg) c0,
                         c1 = in(reg) c0.add(16),
-                        c2 = in(reg) c0.add(16 * BLOCK),
-                        c3 = in(reg) c0.add(16 * BLOCK + 16),
+                        c2 = in(reg) c0.add(16 * ldc),
+                        c3 = in(reg) c0.add(16 * ldc + 16),
                         sc = in(reg) sc,
                         options(nostack),
                     );
-                    epilogue(mb, nb * BLOCK, &block);
+                    if c.is_none() {
+                        epilogue(mb, nb * BLOCK, &block);
+                    }
                 }
             }
         }
@@ -331,7 +349,14 @@ mod x86 {
         unreachable!()
     }
 
-    pub unsafe fn gemm_tiles(_: *const u16, _: usize, _: &Packed, _: usize, _: &mut impl FnMut(usize, usize, &Block)) {
+    pub unsafe fn gemm_tiles(
+        _: *const u16,
+        _: usize,
+        _: &Packed,
+        _: usize,
+        _: Option<(*mut f32, usize)>,
+        _: &mut impl FnMut(usize, usize, &Block),
+    ) {
         unreachable!()
     }
 }
