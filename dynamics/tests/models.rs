@@ -187,7 +187,7 @@ fn amx_gemm_sums_the_bf16_products_exactly_up_to_f32_rounding() {
     let rng = &mut StdRng::seed_from_u64(11);
     for len in [1, 100, 4096] {
         let buffer = amx::Buffer::zeros(len);
-        assert!(buffer.len() == len && buffer.as_ptr() as usize % 64 == 0 && buffer.iter().all(|&v| v == 0));
+        assert!(buffer.len() == len && (buffer.as_ptr() as usize).is_multiple_of(64) && buffer.iter().all(|&v| v == 0));
     }
     // Padded shapes, several row passes, row strides wider than the matrices.
     for (m, k, n, extra) in [(32, 32, 32, 0), (160, 512, 512, 0), (64, 26, 20, 32), (32, 7, 50, 64)] {
