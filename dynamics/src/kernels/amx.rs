@@ -177,22 +177,28 @@ const CONFIG: TileConfig = TileConfig {
 #[repr(C, align(64))]
 pub struct Block(pub [f32; BLOCK * BLOCK]);
 
+/// The bounds every tile load relies on (panics naming the one broken); false when there is
+/// nothing to compute.
+fn check(a: &[u16], lda: usize, b: &Packed, m: usize) -> bool {
+    assert!(available(), "amx::gemm: this CPU or OS has no AMX-BF16 tiles");
+    assert_eq!(m % BLOCK, 0, "amx::gemm: {m} rows, not a multiple of {BLOCK}");
+    assert!(lda >= b.rows, "amx::gemm: row stride {lda} below the width {}", b.rows);
+    assert!(
+        m == 0 || a.len() >= (m - 1) * lda + b.rows,
+        "amx::gemm: a holds {} values",
+        a.len()
+    );
+    m > 0
+}
+
 /// Computes `a · b` (`a`: `m` rows of `b.rows()` bf16 values, row stride `lda`; `m` a multiple
 /// of [`BLOCK`]) one 32×32 block at a time and hands each to `epilogue(row, col, block)` while it
 /// is in L1, so bias, activation and conversion cost no extra pass over memory. Panics if
 /// [`available`] is false.
 pub fn gemm_blocks(a: &[u16], lda: usize, b: &Packed, m: usize, mut epilogue: impl FnMut(usize, usize, &Block)) {
-    assert!(available(), "amx::gemm: this CPU or OS has no AMX-BF16 tiles");
-    assert_eq!(m % BLOCK, 0, "amx::gemm: {m} rows, not a multiple of {BLOCK}");
-    assert!(lda >= b.rows, "amx::gemm: row stride {lda} below the width {}", b.rows);
-    if m == 0 {
+    if !check(a, lda, b, m) {
         return;
     }
-    assert!(
-        a.len() >= (m - 1) * lda + b.rows,
-        "amx::gemm: a holds {} values",
-        a.len()
-    );
     // SAFETY: the tiles are available (checked), and every tile load stays inside `a` and
     // `b.data` by the bounds just asserted (a tile reads 16 rows of 64 bytes from a block corner);
     // stores go to a local block.
@@ -208,17 +214,9 @@ pub fn gemm(c: &mut [f32], ldc: usize, a: &[u16], lda: usize, b: &Packed, m: usi
         "amx::gemm: c holds {} values",
         c.len()
     );
-    assert!(available(), "amx::gemm: this CPU or OS has no AMX-BF16 tiles");
-    assert_eq!(m % BLOCK, 0, "amx::gemm: {m} rows, not a multiple of {BLOCK}");
-    assert!(lda >= b.rows, "amx::gemm: row stride {lda} below the width {}", b.rows);
-    if m == 0 {
+    if !check(a, lda, b, m) {
         return;
     }
-    assert!(
-        a.len() >= (m - 1) * lda + b.rows,
-        "amx::gemm: a holds {} values",
-        a.len()
-    );
     // SAFETY: as in `gemm_blocks`; the tiles are stored straight into `c`, inside it by the
     // bound asserted above (a tile writes 16 rows of 64 bytes from a block corner).
     unsafe { x86::gemm_tiles(a.as_ptr(), lda, b, m, Some((c.as_mut_ptr(), ldc)), &mut |_, _, _| {}) }
