@@ -92,7 +92,6 @@ pub struct Cem<W> {
     n_kept: usize,
     best: Vec<f32>,
     best_return: f32,
-    seq: Vec<f32>,
     eval: Evaluator<W>,
 }
 
@@ -115,7 +114,6 @@ impl<W: Send> Cem<W> {
             n_kept: 0,
             best: vec![0.0; h * a],
             best_return: f32::NEG_INFINITY,
-            seq: vec![0.0; h * a],
             eval: Evaluator::default(),
             a_dim: a,
             rng: StdRng::seed_from_u64(seed),
@@ -206,9 +204,8 @@ impl<D: BatchDynamics, R: BatchReward> Planner<D, R> for Cem<D::Workspace> {
             }
             if let Some(icem) = &self.config.icem {
                 let keep = ((icem.keep_elites * e as f32) as usize).min(self.kept.len() / (h * a));
-                for (k, &i) in elites.iter().take(keep).enumerate() {
-                    gather(actions, n, i, a, &mut self.seq);
-                    self.kept[k * h * a..(k + 1) * h * a].copy_from_slice(&self.seq);
+                for (kept, &i) in self.kept.chunks_exact_mut(h * a).zip(elites.iter().take(keep)) {
+                    gather(actions, n, i, a, kept);
                 }
                 self.n_kept = keep;
             }

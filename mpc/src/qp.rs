@@ -147,6 +147,22 @@ fn reward_derivatives<R: BatchReward>(
     (g, h)
 }
 
+/// A reward input whose derivative in δu is `v`, with reward gradient `gk` and curvature `hk`,
+/// adds gk·v to the gradient and min(hk, 0)·v vᵀ (the concave part) to the Hessian.
+fn add_term(g: &mut [f64], hess: &mut [f64], v: &[f64], gk: f64, hk: f64) {
+    let (n, hk) = (v.len(), hk.min(0.0));
+    for (g, &vc) in g.iter_mut().zip(v) {
+        *g += gk * vc;
+    }
+    if hk != 0.0 {
+        for (r, &vr) in v.iter().enumerate().filter(|(_, &vr)| vr != 0.0) {
+            for (h, &vc) in hess[r * n..(r + 1) * n].iter_mut().zip(v) {
+                *h += hk * vr * vc;
+            }
+        }
+    }
+}
+
 /// The return's expansion in δu: δx_{t+1} = A_t δx_t + B_t δu_t linearizes the model; the reward
 /// contributes its gradient and the concave part of its diagonal curvature (Gauss–Newton style).
 fn expand<D: BatchDynamics, R: BatchReward>(
@@ -182,32 +198,17 @@ fn expand<D: BatchDynamics, R: BatchReward>(
             }
         }
         let (gr, hr) = reward_derivatives(reward, (&x, u, &xn), config.eps);
-        // Terms in x_t (rows of m), u_t (identity columns) and x_{t+1} (rows of m_next).
-        let mut add = |row: &dyn Fn(usize) -> f64, gk: f64, hk: f64| {
-            let hk = hk.min(0.0);
-            let v: Vec<f64> = (0..n).map(row).collect();
-            for c in 0..n {
-                g[c] += gk * v[c];
-            }
-            if hk != 0.0 {
-                for r in 0..n {
-                    if v[r] != 0.0 {
-                        for c in 0..n {
-                            hess[r * n + c] += hk * v[r] * v[c];
-                        }
-                    }
-                }
-            }
-        };
-        for i in 0..s {
-            add(&|c| m[i * n + c], gr[i], hr[i]);
+        // Terms in x_t (rows of m), u_t (unit rows) and x_{t+1} (rows of m_next).
+        for (i, row) in m.chunks_exact(n).enumerate() {
+            add_term(&mut g, &mut hess, row, gr[i], hr[i]);
         }
         for j in 0..a {
             let col = t * a + j;
-            add(&|c| f64::from(c == col), gr[s + j], hr[s + j]);
+            g[col] += gr[s + j];
+            hess[col * n + col] += hr[s + j].min(0.0);
         }
-        for i in 0..s {
-            add(&|c| m_next[i * n + c], gr[s + a + i], hr[s + a + i]);
+        for (i, row) in m_next.chunks_exact(n).enumerate() {
+            add_term(&mut g, &mut hess, row, gr[s + a + i], hr[s + a + i]);
         }
         std::mem::swap(&mut m, &mut m_next);
         std::mem::swap(&mut x, &mut xn);
@@ -274,24 +275,14 @@ where
                         .max_iter(50)
                         .build()
                         .expect("valid settings");
-                    let eye: Vec<Vec<f64>> = (0..2 * n)
-                        .map(|r| {
-                            (0..n)
-                                .map(|c| {
-                                    if r % n == c {
-                                        if r < n {
-                                            1.0
-                                        } else {
-                                            -1.0
-                                        }
-                                    } else {
-                                        0.0
-                                    }
-                                })
-                                .collect()
-                        })
-                        .collect();
-                    let constraints = CscMatrix::from(&eye);
+                    // [I; −I]: column c holds +1 in row c and −1 in row n + c.
+                    let constraints = CscMatrix::new(
+                        2 * n,
+                        n,
+                        (0..=n).map(|c| 2 * c).collect(),
+                        (0..n).flat_map(|c| [c, n + c]).collect(),
+                        (0..n).flat_map(|_| [1.0, -1.0]).collect(),
+                    );
                     let cones = [SupportedConeT::NonnegativeConeT(2 * n)];
                     let solver = DefaultSolver::new(&upper_csc(&e.p, n), &e.q, &constraints, &b, &cones, settings)
                         .expect("a well-formed QP");
