@@ -254,7 +254,7 @@ where
         self.seq.clear();
         self.seq.extend_from_slice(p.sequence);
         self.accepted = false;
-        let mut best = base;
+        let (mut best, mut proposals) = (base, 0);
         if base.is_finite() {
             let ws = self.ws.get_or_insert_with(|| model.workspace(2 * (s + a)));
             let e = expand(model, ws, reward, state, &self.seq, &self.config);
@@ -310,6 +310,7 @@ where
                 );
                 self.eval
                     .evaluate(model, reward, state, &self.cand, n / a, &mut self.ret);
+                proposals += 1;
                 if self.ret[0] > best {
                     best = self.ret[0];
                     std::mem::swap(&mut self.seq, &mut self.cand);
@@ -323,7 +324,7 @@ where
             sequence: &self.seq,
             predicted_return: best,
             dropped,
-            evaluated: evaluated + usize::from(base.is_finite()) * (1 + self.config.retries),
+            evaluated: evaluated + proposals,
         }
     }
 
