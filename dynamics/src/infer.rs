@@ -278,7 +278,7 @@ impl MlpBf16 {
 
     /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
     pub fn scratch(&self, rows: usize) -> MlpBf16Scratch {
-        let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let padded = amx::round_up(rows);
         let width = self
             .layers
             .iter()
@@ -303,7 +303,7 @@ impl MlpBf16 {
         let Some(first) = self.layers.first() else {
             return;
         };
-        let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let padded = amx::round_up(rows);
         let (mut src, mut dst) = (&mut scratch.x, &mut scratch.y);
         let bt = &self.bias_transform;
         let parts = [(x, self.inputs, self.inputs), (&bt[..], bt.len(), 0)];
@@ -544,7 +544,7 @@ impl LstmBf16 {
     /// Scratch for chunks of up to `rows` rows (allocates; create once per thread).
     pub fn scratch(&self, rows: usize) -> LstmBf16Scratch {
         let (hd, layers) = (self.hidden, self.cells.len());
-        let padded = rows.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let padded = amx::round_up(rows);
         let width = self
             .cells
             .iter()
@@ -578,7 +578,7 @@ impl LstmBf16 {
             "LstmBf16::step_chunk: {n} rows, scratch holds {}",
             st.rows
         );
-        let padded = n.div_ceil(amx::BLOCK) * amx::BLOCK;
+        let padded = amx::round_up(n);
         for (l, cell) in self.cells.iter().enumerate() {
             let (width, ldz) = (cell.w.rows(), cell.w.cols());
             let (below, this) = st.h.split_at_mut(l);

@@ -114,7 +114,8 @@ pub struct Packed {
     cols: usize,
 }
 
-fn round_up(n: usize) -> usize {
+/// `n` rounded up to a multiple of [`BLOCK`]: the rows a product over `n` rows computes.
+pub fn round_up(n: usize) -> usize {
     n.div_ceil(BLOCK) * BLOCK
 }
 
