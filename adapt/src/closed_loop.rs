@@ -114,6 +114,12 @@ fn k_step_error(model: &Planning, ws: &mut PlanningWorkspace, path: &Path, t: us
         / o as f64
 }
 
+/// The env's reward as planners take it: a batch of predicted transitions.
+pub fn planner_reward(env: &Env) -> impl Fn(&[f32], &[f32], &[f32], &mut [f32]) + Sync {
+    let reward = env.reward_fn();
+    move |s, a, n, out| reward.batch(s, a, n, out)
+}
+
 /// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`.
 /// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) carries its hidden
 /// state over the episode, advanced with every real transition (pre-update = the zero state).
@@ -126,8 +132,7 @@ pub fn run(
     mut on_step: impl FnMut(usize),
 ) -> Result<Rollout, EnvError> {
     let (o, a) = (env.obs_dim(), env.act_dim());
-    let reward_fn = env.reward_fn();
-    let reward = move |s: &[f32], act: &[f32], n: &[f32], out: &mut [f32]| reward_fn.batch(s, act, n, out);
+    let reward = planner_reward(env);
     let mut planner = RandomShooting::new(cfg.candidates, cfg.horizon, a, cfg.seed);
     let prior = learner.planning(&learner.params, cfg.precision);
     let mut ws = prior.workspace(1);
@@ -147,12 +152,17 @@ pub fn run(
     let mut total = 0.0;
     for t in 0..cfg.steps {
         let clock = Instant::now();
-        let window = recent(&path, cfg.window, o, a);
         let model = match &recurrent {
             Some(l) => Planning::Lstm(l.clone()),
-            // Without adaptation the prior is the model: share it instead of copying θ* again.
-            None if !Learner::adapts(rule, &window) => prior.clone(),
-            None => learner.planning(&learner.adapt(rule, &window), cfg.precision),
+            None => {
+                let window = recent(&path, cfg.window, o, a);
+                if Learner::adapts(rule, &window) {
+                    learner.planning(&learner.adapt(rule, &window), cfg.precision)
+                } else {
+                    // Without adaptation the prior is the model: share it, no copy of θ*.
+                    prior.clone()
+                }
+            }
         };
         let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
         let clock = Instant::now();
@@ -236,8 +246,7 @@ pub fn run_true_model(
     horizon: usize,
     seed: u64,
 ) -> Result<f64, EnvError> {
-    let reward_fn = env.reward_fn();
-    let reward = move |s: &[f32], act: &[f32], n: &[f32], out: &mut [f32]| reward_fn.batch(s, act, n, out);
+    let reward = planner_reward(env);
     let mut obs = env.reset(seed)?;
     let mut model = crate::oracle::TrueDynamics::new(env);
     let mut planner = RandomShooting::new(candidates, horizon, env.act_dim(), seed);

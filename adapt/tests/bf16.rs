@@ -1,6 +1,7 @@
 //! bf16 planning on AMX tiles against f32, on the shipped demo model (GBAC, half-cheetah): from
 //! the same candidates, bf16 picks a sequence that f32 rates within a few percent of its best.
 
+use adapt::closed_loop::planner_reward;
 use adapt::learner::Learner;
 use adapt::model::Planning;
 use dynamics::infer::Precision;
@@ -42,8 +43,7 @@ fn bf16_planning_picks_what_f32_rates_nearly_best() {
     let exact = learner.planning(&learner.params, Precision::F32);
     let fast = learner.planning(&learner.params, Precision::Bf16);
     let mut env = Env::new(EnvKind::Cheetah).unwrap();
-    let reward_fn = env.reward_fn();
-    let reward = move |s: &[f32], a: &[f32], n: &[f32], out: &mut [f32]| reward_fn.batch(s, a, n, out);
+    let reward = planner_reward(&env);
     let (candidates, horizon, act) = (1000, 15, env.act_dim());
     let rng = &mut StdRng::seed_from_u64(1);
     env.reset(0).unwrap();
