@@ -330,25 +330,6 @@ impl Learner {
     /// Writes the checkpoint (atomically): parameters, Adam moments, normalizers, architecture,
     /// rule, the run's config and `extra` metadata.
     pub fn save(&self, path: &Path, cfg: &Config, extra: &[(&str, serde_json::Value)]) -> Result<(), CheckpointError> {
-        let moments = self
-            .adam
-            .m
-            .iter()
-            .zip(&self.adam.v)
-            .enumerate()
-            .flat_map(|(i, (m, v))| {
-                let shape = self.params.vars[i].shape();
-                [
-                    (
-                        format!("adam/m/{}", self.params.names[i]),
-                        Tensor::from_vec(m.clone(), shape),
-                    ),
-                    (
-                        format!("adam/v/{}", self.params.names[i]),
-                        Tensor::from_vec(v.clone(), shape),
-                    ),
-                ]
-            });
         let named = Params::new(
             self.params
                 .names
@@ -361,21 +342,14 @@ impl Learner {
             Some((psi, adam)) => psi
                 .names
                 .iter()
-                .enumerate()
-                .flat_map(|(i, n)| {
-                    let shape = psi.vars[i].shape();
-                    let mut t = vec![(format!("psi/{n}"), psi.vars[i].value().clone())];
-                    if adam.t > 0 {
-                        t.push((format!("adam_psi/m/{n}"), Tensor::from_vec(adam.m[i].clone(), shape)));
-                        t.push((format!("adam_psi/v/{n}"), Tensor::from_vec(adam.v[i].clone(), shape)));
-                    }
-                    t
-                })
+                .zip(psi.values())
+                .map(|(n, v)| (format!("psi/{n}"), v))
+                .chain(adam_moments("adam_psi", adam, psi))
                 .collect(),
             None => vec![],
         };
         let mut ck = Checkpoint::new(&named)
-            .with_tensors(moments.collect::<Vec<_>>())
+            .with_tensors(adam_moments("adam", &self.adam, &self.params))
             .with_tensors(psi)
             .with_meta("adam_psi_t", &self.psi.as_ref().map_or(0, |(_, a)| a.t))
             .with_meta("architecture", &self.arch)
@@ -444,6 +418,23 @@ impl Learner {
         };
         Ok((learner, ck))
     }
+}
+
+/// Adam's moments as `{prefix}/m/{name}` and `{prefix}/v/{name}` tensors (none before its first
+/// step), as `Learner::load` reads them back.
+fn adam_moments(prefix: &str, adam: &Adam<f32>, params: &Params<f32>) -> Vec<(String, Tensor<f32>)> {
+    params
+        .names
+        .iter()
+        .zip(&params.vars)
+        .zip(adam.m.iter().zip(&adam.v))
+        .flat_map(|((n, p), (m, v))| {
+            [
+                (format!("{prefix}/m/{n}"), Tensor::from_vec(m.clone(), p.shape())),
+                (format!("{prefix}/v/{n}"), Tensor::from_vec(v.clone(), p.shape())),
+            ]
+        })
+        .collect()
 }
 
 /// ψ initialized to α everywhere.
