@@ -82,13 +82,9 @@ impl Rollout {
 
 /// The newest `m` transitions of `path` (fewer at the start of a rollout).
 fn recent(path: &Path, m: usize, obs: usize, act: usize) -> Batch {
-    let t = path.act.len() / act;
+    let t = path.len(act);
     let start = t.saturating_sub(m);
-    Batch {
-        s: path.obs[start * obs..t * obs].to_vec(),
-        a: path.act[start * act..t * act].to_vec(),
-        next: path.obs[(start + 1) * obs..(t + 1) * obs].to_vec(),
-    }
+    path.transitions(start, t - start, obs, act)
 }
 
 /// mean over dims of ((ŝ_{t+K} − s_{t+K}) / σ_s)², rolling `model` open-loop from s_t with the

@@ -15,6 +15,16 @@ impl Path {
     pub fn len(&self, act_dim: usize) -> usize {
         self.act.len() / act_dim
     }
+
+    /// Transitions `start..start + n` as a batch.
+    pub fn transitions(&self, start: usize, n: usize, obs_dim: usize, act_dim: usize) -> Batch {
+        let (o, a) = (obs_dim, act_dim);
+        Batch {
+            s: self.obs[start * o..(start + n) * o].to_vec(),
+            a: self.act[start * a..(start + n) * a].to_vec(),
+            next: self.obs[(start + 1) * o..(start + n + 1) * o].to_vec(),
+        }
+    }
 }
 
 /// Rows of transitions (s, a, s′), row-major.
@@ -28,6 +38,12 @@ pub struct Batch {
 impl Batch {
     pub fn rows(&self, obs_dim: usize) -> usize {
         self.s.len() / obs_dim
+    }
+
+    fn append(&mut self, other: Batch) {
+        self.s.extend(other.s);
+        self.a.extend(other.a);
+        self.next.extend(other.next);
     }
 }
 
@@ -70,12 +86,7 @@ impl Dataset {
 
     /// Transitions `start..start + n` of path `p`.
     pub fn slice(&self, p: usize, start: usize, n: usize) -> Batch {
-        let (o, a, path) = (self.obs_dim, self.act_dim, &self.paths[p]);
-        Batch {
-            s: path.obs[start * o..(start + n) * o].to_vec(),
-            a: path.act[start * a..(start + n) * a].to_vec(),
-            next: path.obs[(start + 1) * o..(start + n + 1) * o].to_vec(),
-        }
+        self.paths[p].transitions(start, n, self.obs_dim, self.act_dim)
     }
 
     /// A window of `m` past and `k` future transitions from a uniformly drawn path and start.
@@ -102,10 +113,7 @@ impl Dataset {
                 i -= self.paths[p].len(self.act_dim);
                 p += 1;
             }
-            let t = self.slice(p, i, 1);
-            b.s.extend(t.s);
-            b.a.extend(t.a);
-            b.next.extend(t.next);
+            b.append(self.slice(p, i, 1));
         }
         b
     }
@@ -125,10 +133,7 @@ impl Dataset {
     fn all(&self) -> Batch {
         let mut b = Batch::default();
         for p in 0..self.paths.len() {
-            let t = self.slice(p, 0, self.paths[p].len(self.act_dim));
-            b.s.extend(t.s);
-            b.a.extend(t.a);
-            b.next.extend(t.next);
+            b.append(self.slice(p, 0, self.paths[p].len(self.act_dim)));
         }
         b
     }
