@@ -157,15 +157,8 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
     if precision == Precision::Bf16 && !amx::available() {
         bail!("{}", NoAmx);
     }
-    let loop_cfg = LoopConfig {
-        steps: spec.steps.unwrap_or(cfg.eval.steps),
-        candidates: cfg.mpc.candidates,
-        horizon: cfg.mpc.horizon,
-        precision,
-        window: cfg.train.m,
-        error_horizon: cfg.eval.error_horizon,
-        seed: spec.seed,
-    };
+    let steps = spec.steps.unwrap_or(cfg.eval.steps);
+    let loop_cfg = LoopConfig::new(&cfg, steps, cfg.eval.error_horizon, spec.seed);
     std::fs::create_dir_all(&spec.out).with_context(|| format!("create {}", spec.out.display()))?;
     let bar = bar();
     bar.set_message(format!("rollout ({:?})", rule.kind));

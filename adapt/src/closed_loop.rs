@@ -2,7 +2,7 @@
 //! (including the one just observed), plan with the adapted model, filter, act; record what
 //! happened, how long each part took, and the K-step model error before and after adaptation.
 
-use crate::config::RuleConfig;
+use crate::config::{Config, RuleConfig};
 use crate::data::{Batch, Path};
 use crate::learner::Learner;
 use crate::model::{Planning, PlanningWorkspace};
@@ -27,6 +27,22 @@ pub struct LoopConfig {
     pub seed: u64,
     /// Arithmetic of the planning models (their K-step errors use the same models).
     pub precision: Precision,
+}
+
+impl LoopConfig {
+    /// `cfg`'s planner, window and precision, for `steps` steps from `seed` with K-step errors
+    /// over `error_horizon` (0: none).
+    pub fn new(cfg: &Config, steps: usize, error_horizon: usize, seed: u64) -> Self {
+        Self {
+            steps,
+            candidates: cfg.mpc.candidates,
+            horizon: cfg.mpc.horizon,
+            window: cfg.train.m,
+            error_horizon,
+            seed,
+            precision: cfg.mpc.precision,
+        }
+    }
 }
 
 /// One control step.

@@ -182,15 +182,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 } else {
                     rule.kind
                 };
-                let loop_cfg = LoopConfig {
-                    steps: task.horizon,
-                    candidates: cfg.mpc.candidates,
-                    horizon: cfg.mpc.horizon,
-                    precision: cfg.mpc.precision,
-                    window: cfg.train.m,
-                    error_horizon: 0,
-                    seed,
-                };
+                let loop_cfg = LoopConfig::new(cfg, task.horizon, 0, seed);
                 let mut filter = CommandFilter::pass_through(env.act_dim());
                 run(learner, &rule, &mut env, &loop_cfg, &mut filter, |_| {})?.total_return
             };

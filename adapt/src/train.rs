@@ -139,15 +139,7 @@ pub fn train(
                 returns += ret;
                 path
             } else {
-                let loop_cfg = LoopConfig {
-                    steps: t.steps,
-                    candidates: cfg.mpc.candidates,
-                    horizon: cfg.mpc.horizon,
-                    precision: cfg.mpc.precision,
-                    window: t.m,
-                    error_horizon: 0,
-                    seed,
-                };
+                let loop_cfg = LoopConfig::new(cfg, t.steps, 0, seed);
                 let mut filter = CommandFilter::pass_through(arch.act);
                 let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, &mut filter, |s| {
                     progress(

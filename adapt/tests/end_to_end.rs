@@ -32,15 +32,7 @@ fn trained(env: EnvKind, name: &str) -> (Learner, Config) {
 fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f64, f64, f64) {
     let mut env = Env::new(cfg.env).unwrap();
     env.set_schedule(schedule);
-    let loop_cfg = LoopConfig {
-        steps: cfg.eval.steps,
-        candidates: cfg.mpc.candidates,
-        horizon: cfg.mpc.horizon,
-        window: cfg.train.m,
-        error_horizon: cfg.eval.error_horizon,
-        seed,
-        precision: cfg.mpc.precision,
-    };
+    let loop_cfg = LoopConfig::new(cfg, cfg.eval.steps, cfg.eval.error_horizon, seed);
     let mut filter = CommandFilter::pass_through(env.act_dim());
     let r = run(learner, &learner.rule, &mut env, &loop_cfg, &mut filter, |_| {}).unwrap();
     assert_eq!(
