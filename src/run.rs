@@ -221,11 +221,9 @@ pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
     let (rows, events) = runlog::read_errors(&mcap)?;
     let files = plots::write_error_plots(dir, &rows, &events)?;
     let median = |f: fn(&runlog::ErrorRow) -> f64| {
-        let mut v: Vec<f64> = rows.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        closed_loop::median(rows.iter().map(f)).with_context(|| format!("{}: no model errors logged", mcap.display()))
     };
-    Ok((median(|r| r.pre), median(|r| r.post), files))
+    Ok((median(|r| r.pre)?, median(|r| r.post)?, files))
 }
 
 /// `limber demo`: the shipped GBAC cheetah, a joint disabled half-way through the rollout.

@@ -73,22 +73,23 @@ pub struct Rollout {
     pub error_horizon: usize,
 }
 
-impl Rollout {
-    fn median(v: impl Iterator<Item = f64>) -> Option<f64> {
-        let mut v: Vec<f64> = v.collect();
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        Some(v[v.len() / 2])
+/// The median (the upper one of an even count), `None` for no values.
+pub fn median(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let mut v: Vec<f64> = v.collect();
+    if v.is_empty() {
+        return None;
     }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
 
+impl Rollout {
     pub fn pre_error_median(&self) -> Option<f64> {
-        Self::median(self.records.iter().filter_map(|r| r.pre_error))
+        median(self.records.iter().filter_map(|r| r.pre_error))
     }
 
     pub fn post_error_median(&self) -> Option<f64> {
-        Self::median(self.records.iter().filter_map(|r| r.post_error))
+        median(self.records.iter().filter_map(|r| r.post_error))
     }
 
     pub fn dropped(&self) -> usize {
