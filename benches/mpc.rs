@@ -3,7 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dynamics::infer::Precision;
-use limber::bench::{peer_mlp_dynamics, MpcWorkload, PlannerKind};
+use limber::bench::{peer_mlp_dynamics, MpcWorkload};
+use mpc::PlannerKind;
 
 fn mpc(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc 2500x15 3x512");

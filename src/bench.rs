@@ -188,27 +188,6 @@ impl EnvWorkload {
     }
 }
 
-/// The planner `limber bench mpc` runs, at an equal budget of candidate sequences per plan.
-pub enum PlannerKind {
-    RandomShooting,
-    Cem,
-    Icem,
-    Mppi,
-}
-
-impl std::str::FromStr for PlannerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Ok(match s {
-            "rs" => Self::RandomShooting,
-            "cem" => Self::Cem,
-            "icem" => Self::Icem,
-            "mppi" => Self::Mppi,
-            _ => return Err(format!("unknown planner '{s}' (one of: rs, cem, icem, mppi)")),
-        })
-    }
-}
-
 /// The peers' reward: forward progress s'[0] minus 0.05‖a‖².
 pub struct PeerReward {
     obs: usize,
@@ -234,20 +213,9 @@ pub struct MpcWorkload<D: mpc::BatchDynamics> {
 }
 
 impl<D: mpc::BatchDynamics + 'static> MpcWorkload<D> {
-    pub fn new(model: D, planner: PlannerKind, candidates: usize, horizon: usize) -> Self {
+    pub fn new(model: D, planner: mpc::PlannerKind, candidates: usize, horizon: usize) -> Self {
         let (obs, act) = (model.state_dim(), model.action_dim());
-        let planner: Box<dyn mpc::Planner<D, PeerReward>> = match planner {
-            PlannerKind::RandomShooting => Box::new(mpc::RandomShooting::new(candidates, horizon, act, 0)),
-            PlannerKind::Cem => Box::new(mpc::Cem::new(mpc::CemConfig::cem(candidates / 5, horizon, 5), act, 0)),
-            PlannerKind::Icem => {
-                // Population decays by γ per iteration; size the first so the total is the budget.
-                let cfg = mpc::CemConfig::icem(candidates, horizon, 5);
-                let scale = candidates as f64 / cfg.budget() as f64;
-                let cfg = mpc::CemConfig::icem((candidates as f64 * scale) as usize, horizon, 5);
-                Box::new(mpc::Cem::new(cfg, act, 0))
-            }
-            PlannerKind::Mppi => Box::new(mpc::Mppi::new(mpc::MppiConfig::new(candidates, horizon), act, 0)),
-        };
+        let planner = planner.build(candidates, horizon, act, 0, None);
         Self {
             model,
             planner,

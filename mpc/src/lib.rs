@@ -3,6 +3,7 @@
 //! random shooting, CEM/iCEM, MPPI, Clarabel QP refinement and the rsruckig command filter.
 
 pub mod cem;
+mod choice;
 pub mod filter;
 pub mod mppi;
 mod noise;
@@ -11,6 +12,7 @@ pub mod rollout;
 pub mod shooting;
 
 pub use cem::{Cem, CemConfig, Icem};
+pub use choice::PlannerKind;
 pub use filter::{CommandFilter, Limits};
 pub use mppi::{Mppi, MppiConfig};
 pub use qp::{QpConfig, Refined};
@@ -91,4 +93,18 @@ pub trait Planner<D: BatchDynamics, R: BatchReward> {
 
     /// Model evaluations (candidate sequences) per plan, for equal-budget comparisons.
     fn budget(&self) -> usize;
+}
+
+impl<D: BatchDynamics, R: BatchReward, P: Planner<D, R> + ?Sized> Planner<D, R> for Box<P> {
+    fn plan(&mut self, model: &D, reward: &R, state: &[f32]) -> Plan<'_> {
+        (**self).plan(model, reward, state)
+    }
+
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+
+    fn budget(&self) -> usize {
+        (**self).budget()
+    }
 }
