@@ -57,7 +57,7 @@ impl EnvKind {
         }
     }
 
-    fn is_cheetah(self) -> bool {
+    pub fn is_cheetah(self) -> bool {
         matches!(self, EnvKind::Cheetah | EnvKind::CheetahSlope | EnvKind::CheetahPier)
     }
 
@@ -101,7 +101,7 @@ pub const ASSETS: [(&str, &str); 7] = [
     ("arm_7dof.xml", include_str!("../assets/arm_7dof.xml")),
 ];
 
-const CHEETAH_ACTUATORS: [&str; 6] = ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"];
+pub(crate) const CHEETAH_ACTUATORS: [&str; 6] = ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"];
 const ANT_ACTUATORS: [&str; 8] = [
     "hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3",
 ];
