@@ -2,13 +2,13 @@
 //! (including the one just observed), plan with the adapted model, filter, act; record what
 //! happened, how long each part took, and the K-step model error before and after adaptation.
 
-use crate::config::{Config, RuleConfig};
+use crate::config::{Config, FilterConfig, RuleConfig};
 use crate::data::{Batch, Path};
 use crate::learner::Learner;
 use crate::model::{Planning, PlanningWorkspace};
 use dynamics::infer::Precision;
 use envs::{Env, EnvError};
-use mpc::{BatchDynamics, CommandFilter, Planner, RandomShooting};
+use mpc::{BatchDynamics, CommandFilter, Limits, Planner, PlannerKind, QpConfig};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
@@ -27,20 +27,63 @@ pub struct LoopConfig {
     pub seed: u64,
     /// Arithmetic of the planning models (their K-step errors use the same models).
     pub precision: Precision,
+    pub planner: PlannerKind,
+    /// Refine every plan with the QP.
+    pub refine: bool,
+    /// Jerk limits of the command filter (none: a pass-through).
+    pub filter: Option<FilterConfig>,
 }
 
 impl LoopConfig {
-    /// `cfg`'s planner, window and precision, for `steps` steps from `seed` with K-step errors
-    /// over `error_horizon` (0: none).
-    pub fn new(cfg: &Config, steps: usize, error_horizon: usize, seed: u64) -> Self {
+    /// A training rollout: `cfg`'s planner at its training budget, window and precision, for
+    /// `steps` steps from `seed`, without K-step errors.
+    pub fn training(cfg: &Config, steps: usize, seed: u64) -> Self {
         Self {
             steps,
             candidates: cfg.mpc.candidates,
             horizon: cfg.mpc.horizon,
             window: cfg.train.m,
-            error_horizon,
+            error_horizon: 0,
             seed,
             precision: cfg.mpc.precision,
+            planner: cfg.mpc.planner,
+            refine: cfg.mpc.refine,
+            filter: cfg.mpc.filter.clone(),
+        }
+    }
+
+    /// A test rollout: the planner at the test budget (`eval.candidates` × `eval.horizon`), with
+    /// K-step errors over `eval.error_horizon`.
+    pub fn test(cfg: &Config, steps: usize, seed: u64) -> Self {
+        let (candidates, horizon) = cfg.test_budget();
+        Self {
+            candidates,
+            horizon,
+            error_horizon: cfg.eval.error_horizon,
+            ..Self::training(cfg, steps, seed)
+        }
+    }
+
+    /// The planner, seeded for this rollout.
+    pub fn planner<D: BatchDynamics + 'static, R: mpc::BatchReward + 'static>(
+        &self,
+        action_dim: usize,
+    ) -> Box<dyn Planner<D, R>> {
+        let refine = self.refine.then(QpConfig::default);
+        self.planner
+            .build(self.candidates, self.horizon, action_dim, self.seed, refine)
+    }
+
+    /// The command filter at the env's control period (a pass-through without limits).
+    pub fn command_filter(&self, action_dim: usize, dt: f64) -> CommandFilter {
+        match &self.filter {
+            None => CommandFilter::pass_through(action_dim),
+            Some(f) => CommandFilter::new(
+                action_dim,
+                dt,
+                Limits::uniform(action_dim, f.velocity, f.acceleration, f.jerk),
+            )
+            .expect("limits validated with the config"),
         }
     }
 }
@@ -106,7 +149,14 @@ fn recent(path: &Path, m: usize, obs: usize, act: usize) -> Batch {
 
 /// mean over dims of ((ŝ_{t+K} − s_{t+K}) / σ_s)², rolling `model` open-loop from s_t with the
 /// executed actions.
-fn k_step_error(model: &Planning, ws: &mut PlanningWorkspace, path: &Path, t: usize, k: usize, std: &[f64]) -> f64 {
+pub(crate) fn k_step_error(
+    model: &Planning,
+    ws: &mut PlanningWorkspace,
+    path: &Path,
+    t: usize,
+    k: usize,
+    std: &[f64],
+) -> f64 {
     model.begin(ws);
     let (o, a) = (model.state_dim(), model.action_dim());
     let mut s: Vec<f32> = path.obs[t * o..(t + 1) * o].iter().map(|&v| v as f32).collect();
@@ -136,17 +186,18 @@ pub fn planner_reward(env: &Env) -> impl Fn(&[f32], &[f32], &[f32], &mut [f32]) 
 /// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`.
 /// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) carries its hidden
 /// state over the episode, advanced with every real transition (pre-update = the zero state).
+/// The planner keeps its warm start (iCEM, MPPI) from step to step.
 pub fn run(
     learner: &Learner,
     rule: &RuleConfig,
     env: &mut Env,
     cfg: &LoopConfig,
-    filter: &mut CommandFilter,
     mut on_step: impl FnMut(usize),
 ) -> Result<Rollout, EnvError> {
     let (o, a) = (env.obs_dim(), env.act_dim());
     let reward = planner_reward(env);
-    let mut planner = RandomShooting::new(cfg.candidates, cfg.horizon, a, cfg.seed);
+    let mut planner = cfg.planner(a);
+    let mut filter = cfg.command_filter(a, env.dt());
     let prior = learner.planning(&learner.params, cfg.precision);
     let mut ws = prior.workspace(1);
     let k = cfg.error_horizon;
@@ -250,21 +301,15 @@ pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<(Path, f64)
     Ok((path, total))
 }
 
-/// MPC with the true MuJoCo model (random shooting over `TrueDynamics`): the thesis' reference
+/// MPC with the true MuJoCo model (`cfg`'s planner over `TrueDynamics`): the thesis' reference
 /// row. Returns the rollout's return.
-pub fn run_true_model(
-    env: &mut Env,
-    steps: usize,
-    candidates: usize,
-    horizon: usize,
-    seed: u64,
-) -> Result<f64, EnvError> {
+pub fn run_true_model(env: &mut Env, cfg: &LoopConfig) -> Result<f64, EnvError> {
     let reward = planner_reward(env);
-    let mut obs = env.reset(seed)?;
+    let mut obs = env.reset(cfg.seed)?;
     let mut model = crate::oracle::TrueDynamics::new(env);
-    let mut planner = RandomShooting::new(candidates, horizon, env.act_dim(), seed);
+    let mut planner = cfg.planner(env.act_dim());
     let mut total = 0.0;
-    for _ in 0..steps {
+    for _ in 0..cfg.steps {
         let state: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
         let action: Vec<f64> = planner
             .plan(&model, &reward, &state)

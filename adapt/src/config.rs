@@ -1,12 +1,17 @@
-//! Run configuration: TOML presets (`configs/quick.toml`, `configs/paper.toml`) and user files.
-//! An unknown key is an error naming it and where it is.
+//! Run configuration: TOML presets (`configs/quick.toml`, `configs/standard.toml`,
+//! `configs/paper.toml`) and user files. Per-env settings sit in `[per_env.NAME]` tables whose
+//! keys override the top-level ones for that env. An unknown key is an error naming it and where
+//! it is.
 
 use dynamics::infer::Precision;
 use dynamics::meta::Order;
 use envs::EnvKind;
+use mpc::PlannerKind;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 pub const QUICK: &str = include_str!("../../configs/quick.toml");
+pub const STANDARD: &str = include_str!("../../configs/standard.toml");
 pub const PAPER: &str = include_str!("../../configs/paper.toml");
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -19,6 +24,14 @@ pub struct Config {
     pub train: TrainConfig,
     pub mpc: MpcConfig,
     pub eval: EvalConfig,
+    /// Overrides per env (`[per_env.ant.rule] alpha = 0.001`), merged over the tables above when
+    /// the config is resolved for that env.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub per_env: BTreeMap<String, toml::Table>,
+    /// The document as written, before any `per_env` table was merged (so resolving for another
+    /// env starts from the shared values, not from this env's overrides).
+    #[serde(skip)]
+    base: Option<toml::Table>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -29,6 +42,11 @@ pub struct ModelConfig {
     /// LSTM layer widths (RBAC; all equal).
     #[serde(default = "default_lstm")]
     pub lstm: Vec<usize>,
+    /// Observation names the model does not take as inputs (it still predicts their change),
+    /// e.g. `["com:torso:x"]`: absolute positions that a good policy drives far outside the
+    /// range of the training data.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blind: Vec<String>,
 }
 
 fn default_lstm() -> Vec<usize> {
@@ -74,6 +92,14 @@ pub struct TrainConfig {
     pub k: usize,
     pub lr: f32,
     pub batch: usize,
+    /// Every n-th rollout is a validation path, never trained on (0: none). Its losses and
+    /// K-step errors are the learning curve's; with `patience`, it stops fitting early.
+    #[serde(default)]
+    pub validation_every: usize,
+    /// Stop a round of fitting after this many epochs without a better validation loss and keep
+    /// the best epoch's parameters (0: always run `epochs`).
+    #[serde(default)]
+    pub patience: usize,
     /// Train on this test task instead of the env's training distribution (the MB oracle).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task: Option<char>,
@@ -84,9 +110,29 @@ pub struct TrainConfig {
 pub struct MpcConfig {
     pub candidates: usize,
     pub horizon: usize,
-    /// Arithmetic of the planning model: "f32" (default) or "bf16" (AMX tiles).
+    /// Arithmetic of the planning model: "f32" (default), "bf16" (AMX tiles) or, in a file,
+    /// "auto" (bf16 where the CPU has AMX, else f32).
     #[serde(default)]
     pub precision: Precision,
+    /// The sampling planner: "rs" (random shooting, the thesis'), "cem", "icem" or "mppi", all
+    /// at a budget of `candidates` sequences per plan.
+    #[serde(default)]
+    pub planner: PlannerKind,
+    /// Refine each plan with the Clarabel QP (kept only where the model's return improves).
+    #[serde(default)]
+    pub refine: bool,
+    /// Jerk-limited commands (rsruckig), in action units per second (s², s³); off when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<FilterConfig>,
+}
+
+/// `[mpc.filter]`: the same limits for every actuator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterConfig {
+    pub velocity: f64,
+    pub acceleration: f64,
+    pub jerk: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -94,13 +140,29 @@ pub struct MpcConfig {
 pub struct EvalConfig {
     pub steps: usize,
     pub error_horizon: usize,
+    /// The planner budget of test rollouts (the thesis tests with more than it trains with);
+    /// `mpc.candidates` and `mpc.horizon` when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub candidates: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<usize>,
+}
+
+impl Config {
+    /// Candidates and horizon of a test rollout.
+    pub fn test_budget(&self) -> (usize, usize) {
+        (
+            self.eval.candidates.unwrap_or(self.mpc.candidates),
+            self.eval.horizon.unwrap_or(self.mpc.horizon),
+        )
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("config {source_name}: {message}")]
     Parse { source_name: String, message: String },
-    #[error("unknown preset '{0}' (one of: quick, paper)")]
+    #[error("unknown preset '{0}' (one of: quick, standard, paper)")]
     Preset(String),
     #[error("config {source_name}: {message}")]
     Invalid { source_name: String, message: String },
@@ -110,18 +172,114 @@ impl Config {
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
         match name {
             "quick" => Self::from_toml(QUICK, "preset quick"),
+            "standard" => Self::from_toml(STANDARD, "preset standard"),
             "paper" => Self::from_toml(PAPER, "preset paper"),
             other => Err(ConfigError::Preset(other.into())),
         }
     }
 
-    /// Parses a TOML config; `source_name` (a path or preset) goes into every error.
+    /// Parses a TOML config, resolved for its own `env`; `source_name` (a path or preset) goes
+    /// into every error. Every `per_env` table is checked, not only the one in use.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        let parse_error = |message: String| ConfigError::Parse {
             source_name: source_name.into(),
-            message: e.message().to_string() + &e.span().map(|s| format!(" (at byte {})", s.start)).unwrap_or_default(),
+            message,
+        };
+        let base: toml::Table = toml::from_str(text).map_err(|e| {
+            parse_error(
+                e.message().to_string() + &e.span().map(|s| format!(" (at byte {})", s.start)).unwrap_or_default(),
+            )
         })?;
-        config.validate(source_name)?;
+        let env: EnvKind = base
+            .get("env")
+            .cloned()
+            .ok_or_else(|| parse_error("missing field `env`".into()))?
+            .try_into()
+            .map_err(|e: toml::de::Error| parse_error(format!("env: {}", e.message())))?;
+        let config = Self::resolve(&base, env, source_name)?;
+        for name in config.per_env.keys() {
+            let other: EnvKind = name
+                .parse()
+                .map_err(|e: String| parse_error(format!("per_env.{name}: {e}")))?;
+            Self::resolve(&base, other, source_name)?;
+        }
+        Ok(config)
+    }
+
+    /// This config for `env`: the document's shared values with `per_env.ENV` merged over them.
+    pub fn for_env(&self, env: EnvKind, source_name: &str) -> Result<Self, ConfigError> {
+        match &self.base {
+            Some(base) => Self::resolve(base, env, source_name),
+            None => {
+                let text = self.to_toml();
+                let base: toml::Table = toml::from_str(&text).expect("a serialized config parses");
+                Self::resolve(&base, env, source_name)
+            }
+        }
+    }
+
+    /// Sets `dotted` (e.g. `"mpc.planner"`, `"seed"`, `"env"`) in the document and resolves it
+    /// again, so a command-line override holds for every env the config is resolved for and
+    /// `env` picks up its `per_env` table.
+    pub fn set(&mut self, dotted: &str, value: impl Into<toml::Value>, source_name: &str) -> Result<(), ConfigError> {
+        let mut base = match self.base.take() {
+            Some(b) => b,
+            None => toml::from_str(&self.to_toml()).expect("a serialized config parses"),
+        };
+        let mut keys: Vec<&str> = dotted.split('.').collect();
+        let last = keys.pop().expect("a key");
+        let mut table = &mut base;
+        for k in keys {
+            table = table
+                .entry(k)
+                .or_insert_with(|| toml::Value::Table(Default::default()))
+                .as_table_mut()
+                .expect("config sections are tables");
+        }
+        table.insert(last.into(), value.into());
+        let env = match base.get("env").map(|v| v.clone().try_into::<EnvKind>()) {
+            Some(Ok(env)) => env,
+            _ => self.env,
+        };
+        *self = Self::resolve(&base, env, source_name)?;
+        Ok(())
+    }
+
+    fn resolve(base: &toml::Table, env: EnvKind, source_name: &str) -> Result<Self, ConfigError> {
+        let mut doc = base.clone();
+        doc.insert("env".into(), toml::Value::String(env.name().into()));
+        let overrides = base
+            .get("per_env")
+            .and_then(|p| p.get(env.name()))
+            .and_then(|t| t.as_table())
+            .cloned();
+        let place = match overrides {
+            Some(o) => {
+                merge(&mut doc, o);
+                format!(" (with per_env.{env})")
+            }
+            None => String::new(),
+        };
+        // "auto": bf16 on AMX tiles where the CPU has them, else f32; the run records which.
+        if let Some(mpc) = doc.get_mut("mpc").and_then(|m| m.as_table_mut()) {
+            if mpc.get("precision").and_then(|p| p.as_str()) == Some("auto") {
+                let chosen = if dynamics::kernels::amx::available() {
+                    "bf16"
+                } else {
+                    "f32"
+                };
+                mpc.insert("precision".into(), chosen.into());
+            }
+        }
+        let mut config: Config =
+            toml::Value::Table(doc)
+                .try_into()
+                .map_err(|e: toml::de::Error| ConfigError::Parse {
+                    source_name: format!("{source_name}{place}"),
+                    message: e.message().to_string(),
+                })?;
+        config.base = Some(base.clone());
+        config.validate(&format!("{source_name}{place}"))?;
         Ok(config)
     }
 
@@ -135,6 +293,9 @@ impl Config {
         let t = &self.train;
         if t.m == 0 || t.k == 0 || t.m + t.k >= t.steps {
             return bad("train.m and train.k must be positive and m + k below train.steps");
+        }
+        if t.patience > 0 && t.validation_every < 2 {
+            return bad("train.patience needs validation paths: train.validation_every of 2 or more");
         }
         if self.model.hidden.is_empty() || self.model.hidden.contains(&0) {
             return bad("model.hidden must list positive widths");
@@ -157,8 +318,24 @@ impl Config {
                 None => return bad(&format!("train.task: no test task ({id})")),
             }
         }
-        if self.mpc.candidates == 0 || self.mpc.horizon == 0 || self.eval.error_horizon == 0 {
-            return bad("mpc.candidates, mpc.horizon and eval.error_horizon must be positive");
+        let (test_candidates, test_horizon) = self.test_budget();
+        if self.mpc.candidates == 0
+            || self.mpc.horizon == 0
+            || self.eval.error_horizon == 0
+            || test_candidates == 0
+            || test_horizon == 0
+        {
+            return bad(
+                "mpc.candidates, mpc.horizon, eval.candidates, eval.horizon and eval.error_horizon must be positive",
+            );
+        }
+        if let Some(f) = &self.mpc.filter {
+            if ![f.velocity, f.acceleration, f.jerk]
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0)
+            {
+                return bad("mpc.filter: velocity, acceleration and jerk must be positive numbers");
+            }
         }
         if self.mpc.precision == Precision::Bf16 && !dynamics::kernels::amx::available() {
             return bad(&dynamics::infer::NoAmx
@@ -173,5 +350,17 @@ impl Config {
 
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a config serializes")
+    }
+}
+
+/// Merges `over` into `into`, table by table; other values are replaced.
+fn merge(into: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (into.get_mut(&k), v) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
+            (_, v) => {
+                into.insert(k, v);
+            }
+        }
     }
 }

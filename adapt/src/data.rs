@@ -118,6 +118,17 @@ impl Dataset {
         b
     }
 
+    /// The paths whose index `keep` accepts, as a dataset of their own.
+    pub fn subset(&self, keep: impl Fn(usize) -> bool) -> Dataset {
+        Dataset {
+            paths: (0..self.paths.len())
+                .filter(|&i| keep(i))
+                .map(|i| self.paths[i].clone())
+                .collect(),
+            ..*self
+        }
+    }
+
     /// Per-dimension statistics over every transition of the aggregate (not just the newest data).
     pub fn norms(&self) -> Norms {
         let all = self.all();

@@ -3,13 +3,12 @@
 //! rollout is seeded, so the same seed gives the same table. Returns are normalized per task as the
 //! thesis does: MB oracle = 1, the worst method = 0.
 
-use crate::closed_loop::{run, run_true_model, LoopConfig};
-use crate::config::{Config, RuleKind};
+use crate::closed_loop::{median, run, run_true_model, LoopConfig};
+use crate::config::{Config, ConfigError, RuleKind};
 use crate::learner::Learner;
 use crate::train::{train, TrainError};
 use envs::suite::{self, Group, TestTask};
 use envs::{Env, EnvError};
-use mpc::CommandFilter;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -66,6 +65,8 @@ pub enum EvalError {
     Train(#[from] TrainError),
     #[error(transparent)]
     Env(#[from] EnvError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     #[error("eval: {0}")]
     Spec(String),
 }
@@ -79,6 +80,11 @@ pub struct Cell {
     pub method: Method,
     pub returns: Vec<f64>,
     pub mean: f64,
+    /// Half-width of the 95% confidence interval of the mean (Student's t over the seeds).
+    pub ci95: f64,
+    /// Median over seeds of each rollout's median K-step error before and after adaptation.
+    pub pre_error: Option<f64>,
+    pub post_error: Option<f64>,
     /// (mean − worst method's mean) / (MB oracle's mean − worst), if the oracle ran.
     pub normalized: Option<f64>,
 }
@@ -86,6 +92,8 @@ pub struct Cell {
 pub struct EvalSpec {
     /// The preset every model is trained with (its `env` and `rule` are set per model).
     pub config: Config,
+    /// Where the config came from (a preset's name or a file), for the report.
+    pub source: String,
     pub tasks: Vec<char>,
     pub methods: Vec<Method>,
     pub seeds: usize,
@@ -106,6 +114,47 @@ fn model(cfg: &Config, dir: &Path) -> Result<Learner, EvalError> {
             .map_err(|e| EvalError::Spec(format!("write {}: {e}", dir.display())))?;
     }
     Ok(train(cfg, dir, true, &mut |_, _, _| {}, |_| {})?)
+}
+
+/// What one (task, method, seed) rollout gave.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+struct Outcome {
+    ret: f64,
+    pre: Option<f64>,
+    post: Option<f64>,
+}
+
+impl Outcome {
+    /// The outcome stored at `path` for the same `key` (config and loop settings), if any.
+    fn cached(path: &Path, key: &str) -> Option<Self> {
+        let text = std::fs::read_to_string(path).ok()?;
+        let (stored_key, value) = text.split_once("\n---\n")?;
+        (stored_key == key).then(|| serde_json::from_str(value).ok()).flatten()
+    }
+
+    /// Written atomically (temp file, rename), so a kill leaves either nothing or the whole file.
+    fn store(&self, path: &Path, key: &str) -> Result<(), EvalError> {
+        let io = |e: std::io::Error| EvalError::Spec(format!("write {}: {e}", path.display()));
+        std::fs::create_dir_all(path.parent().expect("a file in a folder")).map_err(io)?;
+        let tmp = path.with_extension("tmp");
+        let value = serde_json::to_string(self).expect("an outcome serializes");
+        std::fs::write(&tmp, format!("{key}\n---\n{value}")).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+}
+
+/// Half-width of the 95% confidence interval of the mean of `v` (Student's t; 0 for one value).
+pub fn ci95(v: &[f64]) -> f64 {
+    let n = v.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    // Two-sided 97.5% quantiles of t with n − 1 degrees of freedom.
+    const T: [f64; 10] = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228];
+    let t = T.get(n - 2).copied().unwrap_or(1.96 + 2.4 / (n - 1) as f64);
+    t * (var / n as f64).sqrt()
 }
 
 fn rule_of(method: Method) -> RuleKind {
@@ -129,15 +178,19 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
     if spec.methods.is_empty() || spec.seeds == 0 {
         return Err(EvalError::Spec("no methods or no seeds".into()));
     }
+    // The config of each task's env (its `per_env` settings merged in).
+    let configs: Vec<Config> = tasks
+        .iter()
+        .map(|t| spec.config.for_env(t.env, "eval config"))
+        .collect::<Result<_, _>>()?;
     // Models, trained in order (training itself is parallel inside).
     let mut models: Vec<((char, Method), Learner)> = vec![];
-    for task in &tasks {
+    for (task, task_cfg) in tasks.iter().zip(&configs) {
         for &method in &spec.methods {
             if method == Method::TrueModel {
                 continue;
             }
-            let mut cfg = spec.config.clone();
-            cfg.env = task.env;
+            let mut cfg = task_cfg.clone();
             cfg.rule.kind = rule_of(method);
             let name = match method {
                 Method::MbOracle => {
@@ -164,16 +217,29 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 .flat_map(move |&m| (0..spec.seeds as u64).map(move |s| (t, m, s)))
         })
         .collect();
-    let returns: Vec<f64> = jobs
+    let outcomes: Vec<Outcome> = jobs
         .par_iter()
-        .map(|&(t, method, seed)| -> Result<f64, EvalError> {
+        .map(|&(t, method, seed)| -> Result<Outcome, EvalError> {
             let task = &tasks[t];
+            let seed = spec.config.seed * 1000 + seed;
+            let loop_cfg = LoopConfig::test(&configs[t], task.horizon, seed);
+            // A finished rollout is kept, so a killed eval (or one run in parts) redoes nothing.
+            let cache = spec
+                .dir
+                .join("rollouts")
+                .join(format!("{}-{}-{seed}.json", task.id, method.name()));
+            let key = format!("{}\n{:?}", configs[t].to_toml(), loop_cfg);
+            if let Some(o) = Outcome::cached(&cache, &key) {
+                return Ok(o);
+            }
             let mut env = Env::new(task.env)?;
             env.set_schedule(task.schedule.clone());
-            let cfg = &spec.config;
-            let seed = spec.config.seed * 1000 + seed;
-            let r = if method == Method::TrueModel {
-                run_true_model(&mut env, task.horizon, cfg.mpc.candidates, cfg.mpc.horizon, seed)?
+            let o = if method == Method::TrueModel {
+                Outcome {
+                    ret: run_true_model(&mut env, &loop_cfg)?,
+                    pre: None,
+                    post: None,
+                }
             } else {
                 let learner = find(task.id, method).expect("trained above");
                 let mut rule = learner.rule.clone();
@@ -182,31 +248,44 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 } else {
                     rule.kind
                 };
-                let loop_cfg = LoopConfig::new(cfg, task.horizon, 0, seed);
-                let mut filter = CommandFilter::pass_through(env.act_dim());
-                run(learner, &rule, &mut env, &loop_cfg, &mut filter, |_| {})?.total_return
+                let r = run(learner, &rule, &mut env, &loop_cfg, |_| {})?;
+                Outcome {
+                    ret: r.total_return,
+                    pre: r.pre_error_median(),
+                    post: r.post_error_median(),
+                }
             };
-            progress(&format!("({}) {} seed {seed}: return {r:.1}", task.id, method.name()));
-            Ok(r)
+            o.store(&cache, &key)?;
+            progress(&format!(
+                "({}) {} seed {seed}: return {:.1}",
+                task.id,
+                method.name(),
+                o.ret
+            ));
+            Ok(o)
         })
         .collect::<Result<_, _>>()?;
     let mut cells: Vec<Cell> = vec![];
     for (t, task) in tasks.iter().enumerate() {
         for &method in &spec.methods {
-            let rs: Vec<f64> = jobs
+            let os: Vec<&Outcome> = jobs
                 .iter()
-                .zip(&returns)
+                .zip(&outcomes)
                 .filter(|((jt, jm, _), _)| *jt == t && *jm == method)
-                .map(|(_, r)| *r)
+                .map(|(_, o)| o)
                 .collect();
+            let rs: Vec<f64> = os.iter().map(|o| o.ret).collect();
             cells.push(Cell {
                 task: task.id,
                 env: task.env.to_string(),
                 group: task.group,
                 method,
                 mean: rs.iter().sum::<f64>() / rs.len() as f64,
+                ci95: ci95(&rs),
                 returns: rs,
                 normalized: None,
+                pre_error: median(os.iter().filter_map(|o| o.pre)),
+                post_error: median(os.iter().filter_map(|o| o.post)),
             });
         }
         let row = &mut cells[t * spec.methods.len()..];
@@ -224,7 +303,46 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
     Ok(cells)
 }
 
-/// The table as Markdown: one row per task, mean (normalized) per method.
+/// Median K-step errors before → after adaptation, one row per task, for the methods that adapt.
+pub fn error_markdown(cells: &[Cell], methods: &[Method]) -> String {
+    let adapting: Vec<Method> = methods
+        .iter()
+        .copied()
+        .filter(|m| matches!(m, Method::MbDe | Method::Gbac | Method::Rbac))
+        .collect();
+    if adapting.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from("| task |");
+    for m in &adapting {
+        s += &format!(" {} pre → post |", m.name());
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(adapting.len());
+    s += "\n";
+    let mut tasks: Vec<char> = cells.iter().map(|c| c.task).collect();
+    tasks.dedup();
+    for t in tasks {
+        s += &format!("| ({t}) |");
+        for m in &adapting {
+            match cells.iter().find(|c| c.task == t && c.method == *m) {
+                Some(Cell {
+                    pre_error: Some(pre),
+                    post_error: Some(post),
+                    ..
+                }) => {
+                    let mark = if post < pre { "" } else { " ✗" };
+                    s += &format!(" {pre:.4} → {post:.4}{mark} |");
+                }
+                _ => s += " — |",
+            }
+        }
+        s += "\n";
+    }
+    s
+}
+
+/// The table as Markdown: one row per task, mean ± 95% interval (normalized) per method.
 pub fn markdown(cells: &[Cell], methods: &[Method]) -> String {
     let mut s = String::from("| task | env | group |");
     for m in methods {
@@ -246,8 +364,8 @@ pub fn markdown(cells: &[Cell], methods: &[Method]) -> String {
         for m in methods {
             match row.iter().find(|c| c.method == *m) {
                 Some(c) => match c.normalized {
-                    Some(n) => s += &format!(" {:.1} ({n:.2}) |", c.mean),
-                    None => s += &format!(" {:.1} |", c.mean),
+                    Some(n) => s += &format!(" {:.1} ± {:.1} ({n:.2}) |", c.mean, c.ci95),
+                    None => s += &format!(" {:.1} ± {:.1} |", c.mean, c.ci95),
                 },
                 None => s += " — |",
             }

@@ -26,6 +26,11 @@ pub struct Architecture {
     /// An LSTM (RBAC) with `hidden.len()` layers of `hidden[0]` units instead of an MLP.
     #[serde(default)]
     pub recurrent: bool,
+    /// Observation dimensions the model does not see as inputs (their normalized input is 0);
+    /// it still predicts their change. For absolute positions (`model.blind`), which a good
+    /// policy drives far outside the range the training data covered.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blind: Vec<usize>,
 }
 
 /// The network: an MLP (MB, MB+DE, GBAC) or an LSTM (RBAC).
@@ -83,6 +88,20 @@ pub struct Learner {
     pub rule: RuleConfig,
 }
 
+/// Transitions a validation loss is computed over.
+const VALIDATION_ROWS: usize = 4096;
+
+/// What one round of fitting did.
+#[derive(Clone, Copy, Debug)]
+pub struct FitReport {
+    /// Mean training loss of the last epoch (post-update loss for GBAC), normalized units.
+    pub loss: f32,
+    /// Loss on the validation paths after fitting (the best epoch's with early stopping).
+    pub validation: Option<f32>,
+    /// Epochs run (fewer than `train.epochs` when early stopping ended the round).
+    pub epochs: usize,
+}
+
 /// Rows of normalized model inputs and targets.
 pub type Xy = (Var<f32>, Var<f32>);
 
@@ -114,7 +133,9 @@ impl Learner {
         let rows = b.rows(o);
         let n = &self.norms;
         let x = Tensor::from_fn((rows, o + a), |r, c| {
-            let v = if c < o {
+            let v = if self.arch.blind.contains(&c) {
+                0.0
+            } else if c < o {
                 (b.s[r * o + c] - n.obs.mean[c]) / n.obs.std[c]
             } else {
                 (b.a[r * a + c - o] - n.act.mean[c - o]) / n.act.std[c - o]
@@ -135,64 +156,141 @@ impl Learner {
     }
 
     /// One round of fitting on the aggregate (Algorithm 6's inner loop), with statistics over
-    /// all of it. Returns the mean training loss of the last epoch (post-update loss for GBAC).
-    pub fn fit(&mut self, data: &Dataset, cfg: &Config, rng: &mut impl Rng) -> f32 {
+    /// all of it. With validation paths and `train.patience > 0`, stops once the validation loss
+    /// has not improved for that many epochs and keeps the parameters of its best epoch.
+    pub fn fit(&mut self, data: &Dataset, validation: Option<&Dataset>, cfg: &Config, rng: &mut impl Rng) -> FitReport {
         self.norms = data.norms();
         let t = &cfg.train;
-        let mut last = f32::NAN;
+        let mut report = FitReport {
+            loss: f32::NAN,
+            validation: None,
+            epochs: 0,
+        };
+        // The best epoch so far: its validation loss, θ and ψ.
+        type Snapshot = (f32, Vec<Tensor<f32>>, Option<Vec<Tensor<f32>>>);
+        let mut best: Option<Snapshot> = None;
+        let mut since_best = 0;
         for _ in 0..t.epochs {
-            let (mut sum, mut n) = (0.0, 0);
-            match self.rule.kind {
-                RuleKind::Gbac => {
-                    for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
-                        let windows: Vec<Window<f32>> = (0..t.meta_batch)
-                            .filter_map(|_| data.window(t.m, t.k, rng))
-                            .map(|(past, future)| Window {
-                                past: self.xy(&past),
-                                future: self.xy(&future),
-                            })
-                            .collect();
-                        let l = if self.psi.is_some() {
-                            let (mut g, mut gp, l) = self.meta_gradient_psi(&windows);
-                            self.step(&mut g);
-                            let (psi, adam) = self.psi.as_mut().expect("checked");
-                            clip_by_global_norm(&mut gp, 10.0);
-                            adam.step(psi, &gp);
-                            l
-                        } else {
-                            let (mut g, l) = meta_gradient(
-                                &self.params,
-                                &windows,
-                                self.rule.steps,
-                                self.rule.alpha,
-                                self.rule.order,
-                                |p, xy| self.loss(p, xy),
-                            );
-                            self.step(&mut g);
-                            l
-                        };
-                        sum += l;
-                        n += 1;
-                    }
-                }
-                RuleKind::Rbac => {
-                    for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
-                        let windows: Vec<_> = (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
-                        sum += self.descend(&self.sequence_loss(&windows));
-                        n += 1;
-                    }
-                }
-                RuleKind::Mb | RuleKind::De => {
-                    for _ in 0..(data.transitions() / t.batch).max(1) {
-                        let xy = self.xy(&data.sample(t.batch, rng));
-                        sum += self.descend(&self.loss(&self.params.vars, &xy));
-                        n += 1;
-                    }
+            report.loss = self.epoch(data, cfg, rng);
+            report.epochs += 1;
+            let Some(val) = validation.filter(|_| t.patience > 0) else {
+                continue;
+            };
+            let v = self.validation_loss(val, cfg);
+            if best.as_ref().is_none_or(|(b, ..)| v < *b) {
+                let psi = self.psi.as_ref().map(|(p, _)| p.values());
+                best = Some((v, self.params.values(), psi));
+                since_best = 0;
+            } else {
+                since_best += 1;
+                if since_best >= t.patience {
+                    break;
                 }
             }
-            last = sum / n.max(1) as f32;
         }
-        last
+        if let Some((_, params, psi)) = best {
+            self.params = self.params.with_values(params);
+            if let (Some((p, _)), Some(values)) = (self.psi.as_mut(), psi) {
+                *p = p.with_values(values);
+            }
+        }
+        report.validation = validation.map(|val| self.validation_loss(val, cfg));
+        report
+    }
+
+    /// One pass over the aggregate; the mean training loss (post-update loss for GBAC).
+    fn epoch(&mut self, data: &Dataset, cfg: &Config, rng: &mut impl Rng) -> f32 {
+        let t = &cfg.train;
+        let (mut sum, mut n) = (0.0, 0);
+        match self.rule.kind {
+            RuleKind::Gbac => {
+                for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
+                    let windows: Vec<Window<f32>> = (0..t.meta_batch)
+                        .filter_map(|_| data.window(t.m, t.k, rng))
+                        .map(|(past, future)| Window {
+                            past: self.xy(&past),
+                            future: self.xy(&future),
+                        })
+                        .collect();
+                    let l = if self.psi.is_some() {
+                        let (mut g, mut gp, l) = self.meta_gradient_psi(&windows);
+                        self.step(&mut g);
+                        let (psi, adam) = self.psi.as_mut().expect("checked");
+                        clip_by_global_norm(&mut gp, 10.0);
+                        adam.step(psi, &gp);
+                        l
+                    } else {
+                        let (mut g, l) = meta_gradient(
+                            &self.params,
+                            &windows,
+                            self.rule.steps,
+                            self.rule.alpha,
+                            self.rule.order,
+                            |p, xy| self.loss(p, xy),
+                        );
+                        self.step(&mut g);
+                        l
+                    };
+                    sum += l;
+                    n += 1;
+                }
+            }
+            RuleKind::Rbac => {
+                for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
+                    let windows: Vec<_> = (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
+                    sum += self.descend(&self.sequence_loss(&windows));
+                    n += 1;
+                }
+            }
+            RuleKind::Mb | RuleKind::De => {
+                for _ in 0..(data.transitions() / t.batch).max(1) {
+                    let xy = self.xy(&data.sample(t.batch, rng));
+                    sum += self.descend(&self.loss(&self.params.vars, &xy));
+                    n += 1;
+                }
+            }
+        }
+        sum / n.max(1) as f32
+    }
+
+    /// The loss the rule trains on, over validation paths, without training on them: one-step
+    /// MSE (MB, MB+DE), post-update loss on M + K windows (GBAC), sequence loss (RBAC). The same
+    /// windows every call (a fixed seed), so epochs and iterations compare.
+    pub fn validation_loss(&self, val: &Dataset, cfg: &Config) -> f32 {
+        use rand::SeedableRng;
+        let t = &cfg.train;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(0x7a11d);
+        match self.rule.kind {
+            RuleKind::Mb | RuleKind::De => {
+                let xy = self.xy(&val.sample(VALIDATION_ROWS, &mut rng));
+                self.loss(&self.params.vars, &xy).item()
+            }
+            RuleKind::Gbac => {
+                let windows: Vec<(Batch, Batch)> = (0..VALIDATION_ROWS / (t.m + t.k))
+                    .filter_map(|_| val.window(t.m, t.k, &mut rng))
+                    .collect();
+                let losses: Vec<f32> = {
+                    use rayon::prelude::*;
+                    windows
+                        .par_iter()
+                        .map(|(past, future)| {
+                            let phi = self.adapt(&self.rule, past);
+                            self.loss(&phi.vars, &self.xy(future)).item()
+                        })
+                        .collect()
+                };
+                losses.iter().sum::<f32>() / losses.len().max(1) as f32
+            }
+            RuleKind::Rbac => {
+                let windows: Vec<_> = (0..VALIDATION_ROWS / (t.m + t.k))
+                    .filter_map(|_| val.window(t.m, t.k, &mut rng))
+                    .collect();
+                if windows.is_empty() {
+                    return f32::NAN;
+                }
+                self.sequence_loss(&windows).item()
+            }
+        }
     }
 
     /// φ = θ − ψ ⊙ ∇L_past(θ), repeated `rule.steps` times; on the graph when `create_graph`.
@@ -310,7 +408,7 @@ impl Learner {
     }
 
     fn scaling(&self) -> Scaling {
-        Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta)
+        Scaling::new(&self.norms.obs, &self.norms.act, &self.norms.delta).blind(&self.arch.blind)
     }
 
     /// The planning model for parameters `params` (θ* or an adapted φ) at `precision`; an LSTM
@@ -450,5 +548,13 @@ fn step_sizes(params: &Params<f32>, alpha: f32) -> Params<f32> {
 }
 
 fn describe(a: &Architecture) -> String {
-    format!("env {} with obs {}, act {}, hidden {:?}", a.env, a.obs, a.act, a.hidden)
+    let blind = if a.blind.is_empty() {
+        String::new()
+    } else {
+        format!(", blind to inputs {:?}", a.blind)
+    };
+    format!(
+        "env {} with obs {}, act {}, hidden {:?}{blind}",
+        a.env, a.obs, a.act, a.hidden
+    )
 }

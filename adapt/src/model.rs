@@ -36,6 +36,15 @@ impl Scaling {
         }
     }
 
+    /// The same, with the state dimensions `dims` fed to the model as 0 (`Architecture::blind`).
+    pub fn blind(mut self, dims: &[usize]) -> Self {
+        for &d in dims {
+            self.obs_mean[d] = 0.0;
+            self.obs_inv_std[d] = 0.0;
+        }
+        self
+    }
+
     /// No scaling: the model maps raw (s, a) to a raw Δs.
     pub fn identity(obs: usize, act: usize) -> Self {
         Self::new(

@@ -4,14 +4,15 @@
 //! iteration the dataset and then the checkpoint are written atomically, so a killed run resumes
 //! after its last finished iteration with nothing lost.
 
-use crate::closed_loop::{random_path, run, LoopConfig};
+use crate::closed_loop::{k_step_error, median, random_path, run, LoopConfig};
 use crate::config::Config;
 use crate::data::{Dataset, Path as DataPath};
 use crate::learner::{Architecture, Learner, LearnerError};
+use crate::model::{Planning, PlanningWorkspace};
 use dynamics::checkpoint::{Checkpoint, CheckpointError};
 use dynamics::{Params, Tensor};
 use envs::{suite, Env, EnvError, Schedule};
-use mpc::CommandFilter;
+use mpc::BatchDynamics;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
@@ -27,10 +28,12 @@ pub enum TrainError {
     Learner(#[from] LearnerError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error("model.blind: env {env} has no observation '{name}' (its observations: {names})")]
+    Blind { env: String, name: String, names: String },
 }
 
 /// What one finished iteration reports.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct IterationReport {
     pub iteration: usize,
     pub rollouts: usize,
@@ -39,15 +42,39 @@ pub struct IterationReport {
     pub mean_return: f64,
     /// Mean training loss of the last epoch (post-update loss for GBAC), normalized units.
     pub loss: f32,
+    /// The same loss on the validation paths (`train.validation_every`), if there are any.
+    pub validation_loss: Option<f32>,
+    /// Median K-step error (`eval.error_horizon`) on the validation paths before and after
+    /// adaptation on the M transitions before each start.
+    pub pre_error: Option<f64>,
+    pub post_error: Option<f64>,
+    /// K of those errors.
+    pub error_horizon: usize,
+    /// Epochs the fitting ran (fewer than `train.epochs` when it stopped early).
+    pub epochs: usize,
     pub seconds: f64,
 }
 
 /// Progress events for a progress bar: (what, done, total).
 pub type Progress<'a> = &'a mut dyn FnMut(&str, u64, u64);
 
-pub fn architecture(cfg: &Config, env: &Env) -> Architecture {
+/// The model `cfg` trains for `env`; a `model.blind` name the env does not observe is an error.
+pub fn architecture(cfg: &Config, env: &Env) -> Result<Architecture, TrainError> {
     let recurrent = cfg.rule.kind == crate::config::RuleKind::Rbac;
-    Architecture {
+    let names = env.observation_layout();
+    let blind = cfg
+        .model
+        .blind
+        .iter()
+        .map(|b| {
+            names.iter().position(|n| n == b).ok_or_else(|| TrainError::Blind {
+                env: cfg.env.to_string(),
+                name: b.clone(),
+                names: names.join(", "),
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Architecture {
         env: cfg.env,
         obs: env.obs_dim(),
         act: env.act_dim(),
@@ -57,7 +84,8 @@ pub fn architecture(cfg: &Config, env: &Env) -> Architecture {
             cfg.model.hidden.clone()
         },
         recurrent,
-    }
+        blind,
+    })
 }
 
 fn save_data(data: &Dataset, path: &Path) -> Result<(), CheckpointError> {
@@ -95,6 +123,12 @@ fn load_data(path: &Path, obs: usize, act: usize, paths: usize) -> Result<Datase
     Ok(data)
 }
 
+/// The learning curve of a training run: every finished iteration's report, from its checkpoint.
+pub fn history(dir: &Path) -> Result<Vec<IterationReport>, TrainError> {
+    let (_, ck) = Learner::load(&dir.join(CHECKPOINT), None)?;
+    Ok(ck.meta("history")?)
+}
+
 /// Trains in `dir` (created if needed). With `resume`, continues after the last checkpoint there.
 pub fn train(
     cfg: &Config,
@@ -108,19 +142,21 @@ pub fn train(
         source,
     })?;
     let mut env = Env::new(cfg.env)?;
-    let arch = architecture(cfg, &env);
+    let arch = architecture(cfg, &env)?;
     let ck_path: PathBuf = dir.join(CHECKPOINT);
-    let (mut learner, mut data, start) = if resume && ck_path.exists() {
+    let (mut learner, mut data, mut history, start) = if resume && ck_path.exists() {
         let (learner, ck) = Learner::load(&ck_path, Some(&arch))?;
         let done: usize = ck.meta("iterations_done")?;
         let paths: usize = ck.meta("paths")?;
         // The data file may hold one iteration more than the checkpoint (a kill in between).
         let data = load_data(&dir.join(DATA), arch.obs, arch.act, paths)?;
-        (learner, data, done)
+        // Checkpoints written before the learning curve existed have no history.
+        let history: Vec<IterationReport> = ck.meta("history").unwrap_or_default();
+        (learner, data, history, done)
     } else {
         let mut rng = StdRng::seed_from_u64(cfg.seed);
         let learner = Learner::new(arch.clone(), cfg.rule.clone(), cfg.train.lr, &mut rng);
-        (learner, Dataset::new(arch.obs, arch.act), 0)
+        (learner, Dataset::new(arch.obs, arch.act), vec![], 0)
     };
     let t = &cfg.train;
     for it in start..t.iterations {
@@ -139,9 +175,8 @@ pub fn train(
                 returns += ret;
                 path
             } else {
-                let loop_cfg = LoopConfig::new(cfg, t.steps, 0, seed);
-                let mut filter = CommandFilter::pass_through(arch.act);
-                let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, &mut filter, |s| {
+                let loop_cfg = LoopConfig::training(cfg, t.steps, seed);
+                let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, |s| {
                     progress(
                         &format!("iteration {it}: rollout {}/{n}", r + 1),
                         s as u64 + 1,
@@ -154,7 +189,31 @@ pub fn train(
             data.push(path);
         }
         progress(&format!("iteration {it}: fitting"), 0, 1);
-        let loss = learner.fit(&data, cfg, &mut rng);
+        let every = t.validation_every;
+        let is_validation = |i: usize| every > 0 && i % every == every - 1;
+        let (fitted, validation) = if every > 0 {
+            (data.subset(|i| !is_validation(i)), Some(data.subset(is_validation)))
+        } else {
+            (data.clone(), None)
+        };
+        let fit = learner.fit(&fitted, validation.as_ref(), cfg, &mut rng);
+        let (pre_error, post_error) = match &validation {
+            Some(val) => validation_errors(&learner, val, cfg),
+            None => (None, None),
+        };
+        history.push(IterationReport {
+            iteration: it,
+            rollouts: n,
+            transitions: data.transitions(),
+            mean_return: returns / n.max(1) as f64,
+            loss: fit.loss,
+            validation_loss: fit.validation,
+            pre_error,
+            post_error,
+            error_horizon: cfg.eval.error_horizon,
+            epochs: fit.epochs,
+            seconds: clock.elapsed().as_secs_f64(),
+        });
         save_data(&data, &dir.join(DATA))?;
         learner.save(
             &ck_path,
@@ -162,16 +221,58 @@ pub fn train(
             &[
                 ("iterations_done", serde_json::json!(it + 1)),
                 ("paths", serde_json::json!(data.paths.len())),
+                ("history", serde_json::to_value(&history).expect("reports serialize")),
             ],
         )?;
-        report(&IterationReport {
-            iteration: it,
-            rollouts: n,
-            transitions: data.transitions(),
-            mean_return: returns / n.max(1) as f64,
-            loss,
-            seconds: clock.elapsed().as_secs_f64(),
-        });
+        report(history.last().expect("just pushed"));
     }
     Ok(learner)
+}
+
+/// Median K-step errors of θ* and of the adapted model over starts spread through the
+/// validation paths: each start t adapts on transitions t − M … t − 1 (GBAC, MB+DE: a gradient
+/// step; RBAC: the hidden state run over them) and rolls K steps from s_t with the recorded actions.
+fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Option<f64>, Option<f64>) {
+    use rayon::prelude::*;
+    let (m, k) = (cfg.train.m, cfg.eval.error_horizon);
+    let (o, a) = (val.obs_dim, val.act_dim);
+    let starts: Vec<(usize, usize)> = (0..val.paths.len())
+        .flat_map(|p| {
+            let len = val.paths[p].len(a);
+            let last = len.saturating_sub(k);
+            (m..=last)
+                .step_by(((last.saturating_sub(m)) / 8).max(1))
+                .map(move |t| (p, t))
+        })
+        .collect();
+    let prior = learner.planning(&learner.params, cfg.mpc.precision);
+    let std = &learner.norms.obs.std;
+    let errors: Vec<(f64, f64)> = starts
+        .par_iter()
+        .map(|&(p, t)| {
+            let path = &val.paths[p];
+            let mut ws = prior.workspace(1);
+            let pre = k_step_error(&prior, &mut ws, path, t, k, std);
+            let adapted = match &prior {
+                Planning::Lstm(l) => {
+                    let mut l = l.clone();
+                    let PlanningWorkspace::Lstm(w) = &mut ws else {
+                        unreachable!("an LSTM's workspace")
+                    };
+                    for i in t - m..t {
+                        let s: Vec<f32> = path.obs[i * o..(i + 1) * o].iter().map(|&v| v as f32).collect();
+                        let u: Vec<f32> = path.act[i * a..(i + 1) * a].iter().map(|&v| v as f32).collect();
+                        l.observe(w, &s, &u);
+                    }
+                    Planning::Lstm(l)
+                }
+                Planning::Mlp(_) => {
+                    let window = path.transitions(t - m, m, o, a);
+                    learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision)
+                }
+            };
+            (pre, k_step_error(&adapted, &mut ws, path, t, k, std))
+        })
+        .collect();
+    (median(errors.iter().map(|e| e.0)), median(errors.iter().map(|e| e.1)))
 }

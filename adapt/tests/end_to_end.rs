@@ -8,7 +8,6 @@ use adapt::train::{train, CHECKPOINT};
 use dynamics::infer::Precision;
 use dynamics::kernels::amx;
 use envs::{suite, Env, EnvKind, Perturbation, Schedule};
-use mpc::CommandFilter;
 use std::path::PathBuf;
 
 fn small(env: EnvKind) -> Config {
@@ -32,9 +31,8 @@ fn trained(env: EnvKind, name: &str) -> (Learner, Config) {
 fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f64, f64, f64) {
     let mut env = Env::new(cfg.env).unwrap();
     env.set_schedule(schedule);
-    let loop_cfg = LoopConfig::new(cfg, cfg.eval.steps, cfg.eval.error_horizon, seed);
-    let mut filter = CommandFilter::pass_through(env.act_dim());
-    let r = run(learner, &learner.rule, &mut env, &loop_cfg, &mut filter, |_| {}).unwrap();
+    let loop_cfg = LoopConfig::test(cfg, cfg.eval.steps, seed);
+    let r = run(learner, &learner.rule, &mut env, &loop_cfg, |_| {}).unwrap();
     assert_eq!(
         r.records.iter().filter(|s| s.post_error.is_some()).count(),
         cfg.eval.steps + 1 - cfg.eval.error_horizon
@@ -169,17 +167,118 @@ fn rbac_hidden_state_lowers_the_model_error_after_warm_up() {
     );
     // Planned in bf16 (AMX), the hidden state still carries what the episode taught it.
     if amx::available() {
-        let bf16 = Config {
-            mpc: adapt::config::MpcConfig {
-                precision: Precision::Bf16,
-                ..cfg.mpc.clone()
-            },
-            ..cfg.clone()
-        };
+        let mut bf16 = cfg.clone();
+        bf16.mpc.precision = Precision::Bf16;
         let (pre, post, _) = medians(&loaded, &bf16, suite::test_task('a').unwrap().schedule, 1);
         assert!(
             post < pre,
             "bf16 RBAC: median error {post} is not below the zero state's {pre}"
         );
     }
+}
+
+#[test]
+fn every_planner_runs_in_the_closed_loop_seeded_and_the_filter_limits_commands() {
+    use mpc::PlannerKind;
+    let (learner, mut cfg) = trained(EnvKind::Cheetah, "planners");
+    cfg.eval.steps = 40;
+    cfg.eval.error_horizon = 4;
+    let roll = |cfg: &Config| {
+        let mut env = Env::new(EnvKind::Cheetah).unwrap();
+        env.set_schedule(suite::test_task('a').unwrap().schedule);
+        run(
+            &learner,
+            &learner.rule,
+            &mut env,
+            &LoopConfig::test(cfg, cfg.eval.steps, 3),
+            |_| {},
+        )
+        .unwrap()
+    };
+    for planner in PlannerKind::ALL {
+        for refine in [false, true] {
+            cfg.mpc.planner = planner;
+            cfg.mpc.refine = refine;
+            let (a, b) = (roll(&cfg), roll(&cfg));
+            assert!(a.total_return.is_finite(), "{planner} refine {refine}");
+            assert_eq!(a.total_return, b.total_return, "{planner} refine {refine}: seeded");
+        }
+    }
+    // With jerk limits no command moves faster than the velocity limit allows in one step.
+    cfg.mpc.planner = PlannerKind::RandomShooting;
+    cfg.mpc.refine = false;
+    let velocity = 20.0;
+    cfg.mpc.filter = Some(adapt::config::FilterConfig {
+        velocity,
+        acceleration: 400.0,
+        jerk: 20_000.0,
+    });
+    let filtered = roll(&cfg);
+    let dt = Env::new(EnvKind::Cheetah).unwrap().dt();
+    let mut fastest: f64 = 0.0;
+    for w in filtered.records.windows(2) {
+        for (u, v) in w[0].action.iter().zip(&w[1].action) {
+            fastest = fastest.max((v - u).abs() / dt);
+        }
+    }
+    assert!(
+        fastest <= velocity * 1.01,
+        "a command moved at {fastest}/s, the limit is {velocity}"
+    );
+    cfg.mpc.filter = None;
+    let unfiltered = roll(&cfg);
+    let jumps = unfiltered
+        .records
+        .windows(2)
+        .flat_map(|w| {
+            w[0].action
+                .iter()
+                .zip(&w[1].action)
+                .map(|(u, v)| (v - u).abs() / dt)
+                .collect::<Vec<_>>()
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        jumps > velocity * 2.0,
+        "random shooting alone jumps ({jumps}/s): the limit was tested"
+    );
+}
+
+#[test]
+fn a_blind_input_changes_nothing_the_model_predicts_but_its_own_position() {
+    use adapt::learner::{Architecture, Learner};
+    use mpc::BatchDynamics;
+    use rand::SeedableRng;
+    let cfg = small(EnvKind::Cheetah);
+    let env = Env::new(EnvKind::Cheetah).unwrap();
+    let x = env
+        .observation_layout()
+        .iter()
+        .position(|n| n == "com:torso:x")
+        .unwrap();
+    let mut blind_cfg = cfg.clone();
+    blind_cfg.model.blind = vec!["com:torso:x".into()];
+    let arch: Architecture = adapt::train::architecture(&blind_cfg, &env).unwrap();
+    assert_eq!(arch.blind, [x]);
+    let learner = Learner::new(arch, cfg.rule.clone(), 1e-3, &mut rand::rngs::StdRng::seed_from_u64(1));
+    let model = learner.planning(&learner.params, Precision::F32);
+    let mut ws = model.workspace(2);
+    // Two rows, the same state but the second 25 m further along.
+    let s0: Vec<f32> = (0..20).map(|i| (i as f32 * 0.37).sin()).collect();
+    let mut states = [s0.clone(), s0].concat();
+    states[20 + x] += 25.0;
+    let actions = vec![0.3f32; 12];
+    let mut next = vec![0.0f32; 40];
+    model.predict(&mut ws, &states, &actions, &mut next);
+    for d in 0..20 {
+        let (delta0, delta1) = (next[d] - states[d], next[20 + d] - states[20 + d]);
+        assert!((delta0 - delta1).abs() < 1e-4, "dim {d}: {delta0} vs {delta1}");
+    }
+    // An unknown name is refused, listing what the env observes.
+    blind_cfg.model.blind = vec!["com:torso:w".into()];
+    let e = adapt::train::architecture(&blind_cfg, &env).unwrap_err().to_string();
+    assert!(
+        e.contains("model.blind") && e.contains("com:torso:w") && e.contains("com:torso:x"),
+        "{e}"
+    );
 }

@@ -13,6 +13,7 @@ fn the_eval_table_is_reproducible_and_normalized() {
     let _ = std::fs::remove_dir_all(&dir);
     let spec = EvalSpec {
         config,
+        source: "small.toml".into(),
         tasks: vec!['k'],
         methods: vec![Method::Mb, Method::Gbac, Method::MbOracle, Method::TrueModel],
         seeds: 2,
@@ -23,12 +24,40 @@ fn the_eval_table_is_reproducible_and_normalized() {
         dir.join("models/arm-mb/checkpoint.safetensors").exists()
             && dir.join("models/oracle-k/checkpoint.safetensors").exists()
     );
-    // Again, with the cached models: the same numbers.
+    // Again, with the cached models but every rollout run anew: the same numbers.
+    let rollouts = dir.join("rollouts");
+    assert_eq!(
+        std::fs::read_dir(&rollouts).unwrap().count(),
+        4 * 2,
+        "one cached result per rollout"
+    );
+    std::fs::remove_dir_all(&rollouts).unwrap();
     let again = evaluate(&spec, &|_| {}).unwrap();
     for (a, b) in first.iter().zip(&again) {
         assert_eq!(a.returns, b.returns, "{:?}", a.method);
         assert_eq!(a.returns.len(), 2);
     }
+    // A cached result is used as it is: altered on disk, the table shows the altered value.
+    let cached = rollouts.join("k-mb-0.json");
+    let text = std::fs::read_to_string(&cached).unwrap();
+    let (key, value) = text.split_once("\n---\n").unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(value).unwrap();
+    v["ret"] = serde_json::json!(12345.0);
+    std::fs::write(&cached, format!("{key}\n---\n{v}")).unwrap();
+    let third = evaluate(&spec, &|_| {}).unwrap();
+    assert_eq!(
+        third.iter().find(|c| c.method == Method::Mb).unwrap().returns[0],
+        12345.0
+    );
+    // GBAC's cells carry its model errors; the true model has none.
+    let gbac = first.iter().find(|c| c.method == Method::Gbac).unwrap();
+    assert!(gbac.pre_error.is_some() && gbac.post_error.is_some());
+    assert!(first
+        .iter()
+        .find(|c| c.method == Method::TrueModel)
+        .unwrap()
+        .pre_error
+        .is_none());
     let norm = |m: Method| first.iter().find(|c| c.method == m).unwrap().normalized.unwrap();
     assert_eq!(norm(Method::MbOracle), 1.0);
     let lowest = first

@@ -1,0 +1,66 @@
+//! Presets and per-env settings: each env gets its own values, overrides hold across envs, and a
+//! bad key or value is one line naming it and where it is.
+
+use adapt::config::Config;
+use envs::EnvKind;
+use mpc::PlannerKind;
+
+#[test]
+fn standard_resolves_the_thesis_values_per_env() {
+    let cheetah = Config::preset("standard").unwrap();
+    assert_eq!(cheetah.env, EnvKind::Cheetah);
+    assert_eq!((cheetah.rule.alpha, cheetah.train.m, cheetah.train.k), (0.01, 16, 16));
+    assert_eq!(cheetah.test_budget(), (2500, 15));
+    assert_eq!((cheetah.mpc.candidates, cheetah.mpc.horizon), (1000, 10));
+    let ant = cheetah.for_env(EnvKind::Ant, "test").unwrap();
+    assert_eq!(
+        (ant.rule.alpha, ant.train.m, ant.train.k, ant.train.steps),
+        (0.001, 16, 10, 500)
+    );
+    assert_eq!(ant.test_budget(), (1000, 15));
+    assert!(ant.model.blind.contains(&"qpos:root:y".to_string()));
+    let arm = ant.for_env(EnvKind::Arm, "test").unwrap();
+    assert_eq!((arm.rule.alpha, arm.train.m, arm.train.k), (0.001, 16, 32));
+    assert!(arm.model.blind.is_empty());
+    // Back to an env without a per-env table: the shared values, not the ant's or arm's.
+    let slope = arm.for_env(EnvKind::CheetahSlope, "test").unwrap();
+    assert_eq!((slope.rule.alpha, slope.train.k, slope.train.steps), (0.01, 16, 1000));
+    assert_eq!(slope.model.blind, ["com:torso:x"]);
+}
+
+#[test]
+fn an_override_holds_for_every_env_and_env_picks_its_table() {
+    let mut cfg = Config::preset("standard").unwrap();
+    cfg.set("mpc.planner", "icem", "--planner").unwrap();
+    cfg.set("seed", 7i64, "--seed").unwrap();
+    let ant = cfg.for_env(EnvKind::Ant, "test").unwrap();
+    assert_eq!(
+        (ant.mpc.planner, ant.seed, ant.rule.alpha),
+        (PlannerKind::Icem, 7, 0.001)
+    );
+    cfg.set("env", "arm", "--env").unwrap();
+    assert_eq!((cfg.env, cfg.train.k, cfg.seed), (EnvKind::Arm, 32, 7));
+    // The resolved config written to a run folder reads back to itself.
+    let again = Config::from_toml(&cfg.to_toml(), "config.toml").unwrap();
+    assert_eq!(again.to_toml(), cfg.to_toml());
+}
+
+#[test]
+fn bad_keys_and_values_name_themselves_and_the_file() {
+    let standard = adapt::config::STANDARD;
+    let err = |text: &str| Config::from_toml(text, "my.toml").unwrap_err().to_string();
+    let e = err(&standard.replace("[per_env.ant.rule]\nalpha = 0.001", "[per_env.ant.rule]\nalpah = 0.001"));
+    assert!(e.contains("my.toml (with per_env.ant)") && e.contains("alpah"), "{e}");
+    let e = err(&format!("{standard}\n[per_env.dog.rule]\nalpha = 1.0\n"));
+    assert!(e.contains("per_env.dog") && e.contains("unknown env 'dog'"), "{e}");
+    let e = err(&standard.replace("precision = \"auto\"", "planner = \"lbfgs\""));
+    assert!(e.contains("my.toml") && e.contains("lbfgs"), "{e}");
+    let e = err(&format!(
+        "{standard}\n[mpc.filter]\nvelocity = 1.0\nacceleration = -2.0\njerk = 5.0\n"
+    ));
+    assert!(e.contains("mpc.filter"), "{e}");
+    let e = err(&standard.replace("validation_every = 10", "validation_every = 0\npatience = 3"));
+    assert!(e.contains("train.patience"), "{e}");
+    let e = err(&standard.replace("candidates = 2500", "candidates = 0"));
+    assert!(e.contains("eval.candidates"), "{e}");
+}
