@@ -16,6 +16,7 @@ use dynamics::infer::Precision;
 use dynamics::meta::Order;
 use envs::EnvKind;
 use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
+use mpc::PlannerKind;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -51,14 +52,20 @@ enum Command {
         /// Continue the run in --out after its last finished iteration.
         #[arg(long)]
         resume: bool,
+        /// One JSON line per iteration and a final one; no progress bar.
+        #[arg(long)]
+        json: bool,
     },
     /// A closed-loop adaptive rollout (Algorithm 8) with its MCAP log, error plots and summary.
     Rollout {
         #[arg(long)]
         checkpoint: PathBuf,
         /// A test task letter (a–m); default: the checkpoint's env unperturbed.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "task_file")]
         task: Option<char>,
+        /// A task of your own in TOML (env, optional MJCF, perturbation schedule; README).
+        #[arg(long)]
+        task_file: Option<PathBuf>,
         /// Override the checkpoint's update rule (mb, de, gbac).
         #[arg(long, value_parser = parse_rule)]
         rule: Option<RuleKind>,
@@ -69,6 +76,15 @@ enum Command {
         /// Plan in f32 or bf16 (AMX), instead of the checkpoint's mpc.precision.
         #[arg(long)]
         precision: Option<Precision>,
+        /// rs, cem, icem or mppi, instead of the checkpoint's mpc.planner.
+        #[arg(long)]
+        planner: Option<PlannerKind>,
+        /// Candidate sequences per plan, instead of the checkpoint's test budget (eval.candidates).
+        #[arg(long)]
+        candidates: Option<usize>,
+        /// Planning horizon, instead of the checkpoint's test budget (eval.horizon).
+        #[arg(long)]
+        horizon: Option<usize>,
         #[arg(long, default_value = "runs/rollout")]
         out: PathBuf,
         /// Print one JSON line.
@@ -83,18 +99,28 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Plan in f32 (default) or bf16 (AMX tiles).
+        /// Plan in f32 or bf16 (AMX tiles), instead of the checkpoint's mpc.precision.
         #[arg(long)]
         precision: Option<Precision>,
+        /// rs, cem, icem or mppi, instead of the checkpoint's mpc.planner.
+        #[arg(long)]
+        planner: Option<PlannerKind>,
         /// Last line: {"return", "pre_error_median", "post_error_median"}.
         #[arg(long)]
         json: bool,
     },
     /// The thesis comparison: methods × test tasks × seeds, normalized returns, bar charts.
     Eval {
-        /// The preset every model is trained with.
+        /// The preset every model is trained with: quick, standard or paper.
         #[arg(long, default_value = "quick")]
         preset: String,
+        /// A TOML config instead of a preset (as `train --config`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// rs, cem, icem or mppi for every rollout (training collection too), instead of the
+        /// config's mpc.planner.
+        #[arg(long)]
+        planner: Option<PlannerKind>,
         /// Test task letters, e.g. abc (default: all, a–m).
         #[arg(long, default_value = "abcdefghijklm")]
         tasks: String,
@@ -304,7 +330,7 @@ fn main() -> Result<()> {
             net,
             run,
         }) => {
-            let kind: bench::PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
+            let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
             let (obs, act) = (net.obs, net.act);
             let report_mpc = |t: bench::Timing, flops: f64, evaluated: usize| {
                 report(
@@ -378,32 +404,46 @@ fn main() -> Result<()> {
             seed,
             out,
             resume,
+            json,
         } => {
             let cfg = run::train_config(&preset, config.as_deref(), env, rule, seed)?;
             let kind = serde_json::to_value(cfg.rule.kind)?;
             let out = out.unwrap_or_else(|| {
                 PathBuf::from(format!("runs/train-{}-{}", cfg.env, kind.as_str().unwrap_or("rule")))
             });
-            run::train(&cfg, &out, resume)?;
+            run::train(&cfg, &out, resume, json)?;
         }
         Command::Rollout {
             checkpoint,
             task,
+            task_file,
             rule,
             seed,
             steps,
             precision,
+            planner,
+            candidates,
+            horizon,
             out,
             json,
         } => {
+            let task = match (task, task_file) {
+                (Some(id), _) => Some(
+                    envs::Task::builtin(id)
+                        .ok_or_else(|| anyhow::anyhow!("no test task ({id}); `limber tasks` lists them"))?,
+                ),
+                (None, Some(f)) => Some(envs::Task::load(&f)?),
+                (None, None) => None,
+            };
             let spec = run::RolloutSpec {
                 checkpoint,
                 task,
-                schedule: None,
                 rule,
                 seed,
                 steps,
                 precision,
+                planner,
+                budget: (candidates, horizon),
                 out,
             };
             print_rollout(&run::rollout(&spec)?, json);
@@ -419,10 +459,13 @@ fn main() -> Result<()> {
             out,
             seed,
             precision,
+            planner,
             json,
-        } => print_rollout(&run::demo(&out, seed, precision)?, json),
+        } => print_rollout(&run::demo(&out, seed, precision, planner)?, json),
         Command::Eval {
             preset,
+            config,
+            planner,
             tasks,
             methods,
             seeds,
@@ -435,13 +478,17 @@ fn main() -> Result<()> {
                 .map(|m| m.parse::<adapt::eval::Method>())
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(anyhow::Error::msg)?;
-            let mut config = adapt::config::Config::preset(&preset)?;
-            if let Some(s) = seed {
-                config.seed = s;
+            let source = config
+                .as_ref()
+                .map_or_else(|| format!("preset {preset}"), |f| format!("config {}", f.display()));
+            let mut config = run::train_config(&preset, config.as_deref(), None, None, seed)?;
+            if let Some(p) = planner {
+                config.set("mpc.planner", p.name(), "--planner")?;
             }
             run::eval(
                 &adapt::eval::EvalSpec {
                     config,
+                    source,
                     tasks: tasks.chars().collect(),
                     methods,
                     seeds,

@@ -22,6 +22,19 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("plotting: {e:?}")
 }
 
+/// Draws one picture twice, as `{png}` and `{svg}` (the backends are different types, so the
+/// drawing call is repeated per backend).
+macro_rules! png_and_svg {
+    ($png:expr, $svg:expr, $size:expr, |$area:ident| $draw:expr) => {{
+        let $area = BitMapBackend::new(&$png, $size).into_drawing_area();
+        $draw?;
+        $area.present().map_err(err)?;
+        let $area = SVGBackend::new(&$svg, $size).into_drawing_area();
+        $draw?;
+        $area.present().map_err(err)?;
+    }};
+}
+
 fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
 ) -> Result<()> {
@@ -152,77 +165,112 @@ pub fn write_error_plots(dir: &Path, rows: &[ErrorRow], events: &[Event]) -> Res
     ];
     std::fs::write(&written[0], csv)?;
     let size = (900, 520);
-    {
-        let a = BitMapBackend::new(&written[1], size).into_drawing_area();
-        histogram(&a, rows)?;
-        a.present().map_err(err)?;
-        let a = SVGBackend::new(&written[2], size).into_drawing_area();
-        histogram(&a, rows)?;
-        a.present().map_err(err)?;
-        let a = BitMapBackend::new(&written[3], size).into_drawing_area();
-        over_time(&a, rows, events)?;
-        a.present().map_err(err)?;
-        let a = SVGBackend::new(&written[4], size).into_drawing_area();
-        over_time(&a, rows, events)?;
-        a.present().map_err(err)?;
-    }
+    png_and_svg!(written[1], written[2], size, |a| histogram(&a, rows));
+    png_and_svg!(written[3], written[4], size, |a| over_time(&a, rows, events));
     Ok(written)
 }
 
-/// Grouped bars: normalized return per task (x) and method (colour).
+/// Grouped bars: normalized return per task (x) and learned method (colour), with 95% intervals
+/// as error bars; MPC with the true model as a black marker per task (clipped at the top with its
+/// value written beside it, so it does not flatten every other bar). Each task's label sits under
+/// its own group.
 fn eval_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     tasks: &[char],
     methods: &[adapt::eval::Method],
-    value: &dyn Fn(char, adapt::eval::Method) -> f64,
+    value: &dyn Fn(char, adapt::eval::Method) -> Option<(f64, f64)>,
 ) -> Result<()> {
+    use adapt::eval::Method;
     let palette = [
         RGBColor(120, 120, 120),
         RGBColor(200, 140, 40),
         RGBColor(40, 110, 190),
         RGBColor(150, 60, 160),
         RGBColor(40, 150, 90),
-        RGBColor(200, 80, 60),
     ];
+    let bars: Vec<Method> = methods.iter().copied().filter(|m| *m != Method::TrueModel).collect();
     let top = tasks
         .iter()
-        .flat_map(|&t| methods.iter().map(move |&m| (t, m)))
-        .map(|(t, m)| value(t, m))
-        .fold(1.2, f64::max);
+        .flat_map(|&t| bars.iter().filter_map(move |&m| value(t, m)))
+        .map(|(v, ci)| v + ci)
+        .fold(1.2, f64::max)
+        * 1.1;
     area.fill(&WHITE).map_err(err)?;
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 22))
         .margin(12)
-        .x_label_area_size(40)
+        .x_label_area_size(36)
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..tasks.len() as f64, 0.0..top)
         .map_err(err)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(tasks.len() + 1)
-        .x_label_formatter(&|x| {
-            tasks
-                .get(x.floor() as usize)
-                .map(|t| format!("({t})"))
-                .unwrap_or_default()
-        })
+        .x_labels(0)
         .y_desc("return (MB oracle = 1, worst = 0)")
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(err)?;
-    let width = 0.8 / methods.len() as f64;
-    for (j, &m) in methods.iter().enumerate() {
+    let width = 0.8 / bars.len().max(1) as f64;
+    for (j, &m) in bars.iter().enumerate() {
         let color = palette[j % palette.len()];
+        let x0 = |i: usize| i as f64 + 0.1 + j as f64 * width;
+        let present: Vec<(usize, f64, f64)> = tasks
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &t)| value(t, m).map(|(v, ci)| (i, v, ci)))
+            .collect();
         chart
-            .draw_series(tasks.iter().enumerate().map(|(i, &t)| {
-                let x0 = i as f64 + 0.1 + j as f64 * width;
-                Rectangle::new([(x0, 0.0), (x0 + width * 0.9, value(t, m).max(0.0))], color.filled())
-            }))
+            .draw_series(
+                present.iter().map(|&(i, v, _)| {
+                    Rectangle::new([(x0(i), 0.0), (x0(i) + width * 0.9, v.max(0.0))], color.filled())
+                }),
+            )
             .map_err(err)?
             .label(m.name())
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
+        chart
+            .draw_series(present.iter().filter(|p| p.2 > 0.0).map(|&(i, v, ci)| {
+                let x = x0(i) + width * 0.45;
+                ErrorBar::new_vertical(x, (v - ci).max(0.0), v, (v + ci).min(top), BLACK.stroke_width(1), 6)
+            }))
+            .map_err(err)?;
+    }
+    if methods.contains(&Method::TrueModel) {
+        let marks: Vec<(usize, f64)> = tasks
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &t)| value(t, Method::TrueModel).map(|(v, _)| (i, v)))
+            .collect();
+        chart
+            .draw_series(marks.iter().map(|&(i, v)| {
+                PathElement::new(
+                    vec![(i as f64 + 0.05, v.min(top)), (i as f64 + 0.95, v.min(top))],
+                    BLACK.stroke_width(3),
+                )
+            }))
+            .map_err(err)?
+            .label("true-model (MPC on MuJoCo)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], BLACK.stroke_width(3)));
+        for &(i, v) in &marks {
+            let (px, py) = chart.backend_coord(&(i as f64 + 0.5, v.min(top)));
+            area.draw(&Text::new(
+                format!("{v:.1}"),
+                (px - 12, py + 4),
+                ("sans-serif", 13).into_font().color(&BLACK),
+            ))
+            .map_err(err)?;
+        }
+    }
+    for (i, t) in tasks.iter().enumerate() {
+        let (px, py) = chart.backend_coord(&(i as f64 + 0.5, 0.0));
+        area.draw(&Text::new(
+            format!("({t})"),
+            (px - 10, py + 8),
+            ("sans-serif", 16).into_font(),
+        ))
+        .map_err(err)?;
     }
     legend(&mut chart)
 }
@@ -250,28 +298,167 @@ pub fn write_eval_charts(
         if tasks.is_empty() {
             continue;
         }
+        // Normalized mean and interval: the same affine map as the mean (oracle = 1, worst = 0).
         let value = |t: char, m: adapt::eval::Method| {
-            cells
-                .iter()
-                .find(|c| c.task == t && c.method == m)
-                .and_then(|c| c.normalized)
-                .unwrap_or(0.0)
+            let row: Vec<&adapt::eval::Cell> = cells.iter().filter(|c| c.task == t).collect();
+            let c = row.iter().find(|c| c.method == m)?;
+            let n = c.normalized?;
+            let worst = row.iter().map(|c| c.mean).fold(f64::INFINITY, f64::min);
+            let oracle = row.iter().find(|c| c.method == adapt::eval::Method::MbOracle)?.mean;
+            let scale = if oracle > worst { 1.0 / (oracle - worst) } else { 0.0 };
+            Some((n, c.ci95 * scale))
         };
         let title = format!("normalized return: {}", name.replace('_', " "));
         let (png, svg) = (
             dir.join(format!("eval_{name}.png")),
             dir.join(format!("eval_{name}.svg")),
         );
-        {
-            let a = BitMapBackend::new(&png, (900, 520)).into_drawing_area();
-            eval_chart(&a, &title, &tasks, methods, &value)?;
-            a.present().map_err(err)?;
-            let a = SVGBackend::new(&svg, (900, 520)).into_drawing_area();
-            eval_chart(&a, &title, &tasks, methods, &value)?;
-            a.present().map_err(err)?;
-        }
+        png_and_svg!(png, svg, (900, 520), |a| eval_chart(
+            &a, &title, &tasks, methods, &value
+        ));
         written.push(png);
         written.push(svg);
     }
+    Ok(written)
+}
+
+/// One panel of the learning curve: `series` (name, colour, value per iteration) over iterations.
+fn curve_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_desc: &str,
+    log: bool,
+    series: &[(&str, RGBColor, Vec<Option<f64>>)],
+) -> Result<()> {
+    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(1).max(2);
+    let values: Vec<f64> = series
+        .iter()
+        .flat_map(|s| s.2.iter().flatten().copied())
+        .filter(|v| v.is_finite() && (!log || *v > 0.0))
+        .collect();
+    let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if values.is_empty() {
+        (0.1, 1.0)
+    } else if log {
+        (lo / 1.3, hi * 1.3)
+    } else {
+        let pad = ((hi - lo) * 0.08).max(1.0);
+        (lo - pad, hi + pad)
+    };
+    let x = 0.0..(n - 1) as f64;
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc("iteration")
+                .y_desc(y_desc)
+                .label_style(("sans-serif", 13))
+                .draw()
+                .map_err(err)?;
+            for (name, color, v) in series {
+                let color = *color;
+                let points: Vec<(f64, f64)> = v
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, y)| y.filter(|y| y.is_finite()).map(|y| (i as f64, y)))
+                    .collect();
+                chart
+                    .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))
+                    .map_err(err)?
+                    .label(*name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], color.stroke_width(2)));
+                chart
+                    .draw_series(points.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+                    .map_err(err)?;
+            }
+            legend(&mut chart)
+        }};
+    }
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60);
+    if log {
+        draw!(builder.build_cartesian_2d(x, (lo..hi).log_scale()).map_err(err)?)
+    } else {
+        draw!(builder.build_cartesian_2d(x, lo..hi).map_err(err)?)
+    }
+}
+
+fn learning_curve<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    rows: &[adapt::train::IterationReport],
+) -> Result<()> {
+    area.fill(&WHITE).map_err(err)?;
+    let panels = area.split_evenly((3, 1));
+    let col = |f: fn(&adapt::train::IterationReport) -> Option<f64>| rows.iter().map(f).collect::<Vec<_>>();
+    curve_panel(
+        &panels[0],
+        "mean return of the iteration's training rollouts (iteration 0: random actions)",
+        "return",
+        false,
+        &[("return", RGBColor(40, 150, 90), col(|r| Some(r.mean_return)))],
+    )?;
+    curve_panel(
+        &panels[1],
+        "loss after fitting (normalized units)",
+        "loss",
+        true,
+        &[
+            ("training", RGBColor(120, 120, 120), col(|r| Some(r.loss as f64))),
+            (
+                "validation paths",
+                RGBColor(150, 60, 160),
+                col(|r| r.validation_loss.map(f64::from)),
+            ),
+        ],
+    )?;
+    let k = rows.first().map_or(0, |r| r.error_horizon);
+    curve_panel(
+        &panels[2],
+        &format!("median {k}-step error on the validation paths"),
+        "normalized error",
+        true,
+        &[
+            ("pre-update (θ*)", PRE, col(|r| r.pre_error)),
+            ("post-update", POST, col(|r| r.post_error)),
+        ],
+    )
+}
+
+/// Writes `learning_curve.csv` and `learning_curve.{png,svg}` (return, losses and K-step errors
+/// per iteration) into a training run folder.
+pub fn write_learning_curve(dir: &Path, rows: &[adapt::train::IterationReport]) -> Result<Vec<std::path::PathBuf>> {
+    register_font();
+    let opt = |v: Option<f64>| v.map(|v| v.to_string()).unwrap_or_default();
+    let mut csv = String::from(
+        "iteration,rollouts,transitions,mean_return,loss,validation_loss,pre_error,post_error,epochs,seconds\n",
+    );
+    for r in rows {
+        csv += &format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            r.iteration,
+            r.rollouts,
+            r.transitions,
+            r.mean_return,
+            r.loss,
+            opt(r.validation_loss.map(f64::from)),
+            opt(r.pre_error),
+            opt(r.post_error),
+            r.epochs,
+            r.seconds
+        );
+    }
+    let written = vec![
+        dir.join("learning_curve.csv"),
+        dir.join("learning_curve.png"),
+        dir.join("learning_curve.svg"),
+    ];
+    std::fs::write(&written[0], csv)?;
+    png_and_svg!(written[1], written[2], (900, 900), |a| learning_curve(&a, rows));
     Ok(written)
 }

@@ -7,9 +7,9 @@ use adapt::learner::Learner;
 use anyhow::{bail, Context, Result};
 use dynamics::infer::{NoAmx, Precision};
 use dynamics::kernels::amx;
-use envs::{suite, Env, EnvKind, Perturbation, Schedule};
+use envs::{EnvKind, Perturbation, Schedule, Task};
 use indicatif::{ProgressBar, ProgressStyle};
-use mpc::CommandFilter;
+use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
 
 /// The GBAC checkpoint `limber demo` runs, produced by `limber train --preset quick` (README).
@@ -40,19 +40,21 @@ pub fn train_config(
         )?,
         None => Config::preset(preset)?,
     };
+    let source = file.map_or_else(|| format!("preset {preset}"), |f| f.display().to_string());
     if let Some(e) = env {
-        cfg.env = e;
+        cfg.set("env", e.name(), &source)?;
     }
     if let Some(r) = rule {
-        cfg.rule.kind = r;
+        let name = serde_json::to_value(r)?;
+        cfg.set("rule.kind", name.as_str().unwrap_or_default(), &source)?;
     }
     if let Some(s) = seed {
-        cfg.seed = s;
+        cfg.set("seed", s as i64, &source)?;
     }
     Ok(cfg)
 }
 
-pub fn train(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
+pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
     let cfg = if resume {
         let f = dir.join("config.toml");
         Config::from_toml(
@@ -64,58 +66,125 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
         write(&dir.join("config.toml"), &cfg.to_toml())?;
         cfg.clone()
     };
-    let bar = bar();
-    let mut rows = vec![];
+    // One bar over the whole run: each iteration is 1,000 units, its rollouts the first 800.
+    let iterations = cfg.train.iterations as u64;
+    let bar = if json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(iterations * 1000)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{msg:30} {bar:30} {percent:>3}% {elapsed} (ETA {eta})").expect("valid template"),
+    );
     let clock = std::time::Instant::now();
     adapt::train::train(
         &cfg,
         dir,
         resume,
         &mut |what, done, total| {
+            let it: u64 = what
+                .strip_prefix("iteration ")
+                .and_then(|w| w.split(':').next())
+                .and_then(|n| n.parse().ok())
+                .unwrap_or(0);
+            let rollout: Option<(u64, u64)> = what.split("rollout ").nth(1).and_then(|r| {
+                let (a, b) = r.split_once('/')?;
+                Some((a.parse().ok()?, b.parse().ok()?))
+            });
+            let within = match rollout {
+                Some((r, n)) => 800 * ((r - 1) * total.max(1) + done) / (n * total.max(1)),
+                None => 800,
+            };
             bar.set_message(what.to_string());
-            bar.set_length(total);
-            bar.set_position(done);
+            bar.set_position(it * 1000 + within);
         },
         |r| {
-            bar.suspend(|| {
-                eprintln!(
-                    "iteration {}: {} transitions, mean return {:.1}, loss {:.4}, {:.1} s",
-                    r.iteration, r.transitions, r.mean_return, r.loss, r.seconds
+            bar.set_position((r.iteration as u64 + 1) * 1000);
+            let line = if json {
+                serde_json::to_string(r).expect("reports serialize")
+            } else {
+                format!(
+                    "iteration {}: {} transitions, mean return {:.1}, loss {:.4}{}, {} epochs, {:.1} s",
+                    r.iteration,
+                    r.transitions,
+                    r.mean_return,
+                    r.loss,
+                    match (r.validation_loss, r.pre_error, r.post_error) {
+                        (Some(v), Some(pre), Some(post)) => format!(
+                            ", validation loss {v:.4}, {}-step error {pre:.4} → {post:.4}",
+                            r.error_horizon
+                        ),
+                        _ => String::new(),
+                    },
+                    r.epochs,
+                    r.seconds
                 )
-            });
-            rows.push(r.clone());
+            };
+            if json {
+                println!("{line}");
+            } else {
+                bar.suspend(|| eprintln!("{line}"));
+            }
         },
     )?;
     bar.finish_and_clear();
+    let rows = adapt::train::history(dir)?;
+    let opt = |v: Option<f64>| v.map_or("—".into(), |v| format!("{v:.4}"));
     let mut md = format!(
-        "# Training run\n\n- env: {}\n- rule: {:?}\n- seed: {}\n- wall time: {:.1} s\n- checkpoint: `{}`\n\n| iteration | rollouts | transitions | mean return | loss | seconds |\n|---|---|---|---|---|---|\n",
+        "# Training run\n\n- env: {}\n- rule: {:?}\n- seed: {}\n- wall time of this invocation: {:.1} s\n- checkpoint: `{}`\n- learning curve: `learning_curve.png` (`.svg`, `.csv`)\n\n| iteration | rollouts | transitions | mean return | loss | validation loss | {k}-step error pre | post | epochs | seconds |\n|---|---|---|---|---|---|---|---|---|---|\n",
         cfg.env,
         cfg.rule.kind,
         cfg.seed,
         clock.elapsed().as_secs_f64(),
-        dir.join(adapt::train::CHECKPOINT).display()
+        dir.join(adapt::train::CHECKPOINT).display(),
+        k = cfg.eval.error_horizon,
     );
     for r in &rows {
         md += &format!(
-            "| {} | {} | {} | {:.1} | {:.4} | {:.1} |\n",
-            r.iteration, r.rollouts, r.transitions, r.mean_return, r.loss, r.seconds
+            "| {} | {} | {} | {:.1} | {:.4} | {} | {} | {} | {} | {:.1} |\n",
+            r.iteration,
+            r.rollouts,
+            r.transitions,
+            r.mean_return,
+            r.loss,
+            opt(r.validation_loss.map(f64::from)),
+            opt(r.pre_error),
+            opt(r.post_error),
+            r.epochs,
+            r.seconds
         );
     }
     write(&dir.join("summary.md"), &md)?;
-    println!("trained: {}", dir.join(adapt::train::CHECKPOINT).display());
+    plots::write_learning_curve(dir, &rows)?;
+    let total: f64 = rows.iter().map(|r| r.seconds).sum();
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"checkpoint": dir.join(adapt::train::CHECKPOINT), "iterations": rows.len(), "seconds": total})
+        );
+    } else {
+        println!(
+            "trained: {} ({total:.0} s of iterations)",
+            dir.join(adapt::train::CHECKPOINT).display()
+        );
+    }
     Ok(())
 }
 
 /// What a rollout command runs.
 pub struct RolloutSpec {
     pub checkpoint: PathBuf,
-    pub task: Option<char>,
-    pub schedule: Option<Schedule>,
+    /// What to run (default: the checkpoint's env unperturbed).
+    pub task: Option<Task>,
     pub rule: Option<RuleKind>,
     pub seed: u64,
     pub steps: Option<usize>,
     /// Override the checkpoint's `mpc.precision`.
     pub precision: Option<Precision>,
+    /// Override the checkpoint's `mpc.planner`.
+    pub planner: Option<PlannerKind>,
+    /// Override the test budget (`eval.candidates`, `eval.horizon`).
+    pub budget: (Option<usize>, Option<usize>),
     pub out: PathBuf,
 }
 
@@ -127,18 +196,17 @@ pub struct RolloutOutcome {
 pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
     let (learner, ck) = Learner::load(&spec.checkpoint, None)?;
     let mut cfg: Config = ck.meta("config")?;
-    let (env_kind, schedule, label) = match (spec.task, &spec.schedule) {
-        (Some(id), _) => {
-            let t = suite::test_task(id).with_context(|| format!("no test task ({id}); `limber tasks` lists them"))?;
-            (t.env, t.schedule, format!("task ({id}): {}", t.description))
-        }
-        (None, Some(s)) => (learner.arch.env, s.clone(), s.describe()),
-        (None, None) => (
-            learner.arch.env,
-            Schedule::Fixed(Perturbation::None),
-            "no perturbation".into(),
-        ),
+    let task = match &spec.task {
+        Some(t) => t.clone(),
+        None => Task {
+            env: learner.arch.env,
+            description: Some("no perturbation".into()),
+            steps: None,
+            mjcf: None,
+            schedule: Schedule::Fixed(Perturbation::None),
+        },
     };
+    let (env_kind, label) = (task.env, task.describe());
     if env_kind != learner.arch.env {
         bail!(
             "checkpoint {} is for env {}, the task needs {env_kind}",
@@ -146,27 +214,36 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
             learner.arch.env
         );
     }
-    let mut env = Env::new(env_kind)?;
-    env.set_schedule(schedule);
+    let mut env = task.env()?;
     let rule = RuleConfig {
         kind: spec.rule.unwrap_or(learner.rule.kind),
         ..learner.rule.clone()
     };
-    cfg.mpc.precision = spec.precision.unwrap_or(cfg.mpc.precision);
+    cfg.mpc.precision = match spec.precision {
+        Some(Precision::Bf16) if !amx::available() => bail!("{}", NoAmx),
+        Some(p) => p,
+        // A checkpoint trained with bf16 planning still runs on a CPU without AMX, in f32.
+        None if cfg.mpc.precision == Precision::Bf16 && !amx::available() => {
+            eprintln!("note: this CPU has no AMX tiles; planning in f32 instead of the checkpoint's bf16");
+            Precision::F32
+        }
+        None => cfg.mpc.precision,
+    };
     let precision = cfg.mpc.precision;
-    if precision == Precision::Bf16 && !amx::available() {
-        bail!("{}", NoAmx);
+    let steps = spec.steps.or(task.steps).unwrap_or(cfg.eval.steps);
+    cfg.mpc.planner = spec.planner.unwrap_or(cfg.mpc.planner);
+    let (candidates, horizon) = cfg.test_budget();
+    cfg.eval.candidates = Some(spec.budget.0.unwrap_or(candidates));
+    cfg.eval.horizon = Some(spec.budget.1.unwrap_or(horizon));
+    if cfg.eval.candidates == Some(0) || cfg.eval.horizon == Some(0) {
+        bail!("--candidates and --horizon must be positive");
     }
-    let steps = spec.steps.unwrap_or(cfg.eval.steps);
-    let loop_cfg = LoopConfig::new(&cfg, steps, cfg.eval.error_horizon, spec.seed);
+    let loop_cfg = LoopConfig::test(&cfg, steps, spec.seed);
     std::fs::create_dir_all(&spec.out).with_context(|| format!("create {}", spec.out.display()))?;
     let bar = bar();
     bar.set_message(format!("rollout ({:?})", rule.kind));
     bar.set_length(loop_cfg.steps as u64);
-    let mut filter = CommandFilter::pass_through(env.act_dim());
-    let rollout = closed_loop::run(&learner, &rule, &mut env, &loop_cfg, &mut filter, |t| {
-        bar.set_position(t as u64 + 1)
-    })?;
+    let rollout = closed_loop::run(&learner, &rule, &mut env, &loop_cfg, |t| bar.set_position(t as u64 + 1))?;
     bar.finish_and_clear();
     let mcap = spec.out.join("rollout.mcap");
     runlog::write_mcap(&mcap, &rollout, env.observation_layout(), env.dt())?;
@@ -177,7 +254,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         rollout.records.iter().map(f).sum::<f64>() / rollout.records.len().max(1) as f64
     };
     let md = format!(
-        "# Rollout\n\n- checkpoint: `{}`\n- env: {env_kind}, {label}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: random shooting {} × {} in {precision}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
+        "# Rollout\n\n- checkpoint: `{}`\n- env: {env_kind}, {label}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {precision}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
         spec.checkpoint.display(),
         rule.kind,
         rule.alpha,
@@ -185,8 +262,10 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         loop_cfg.window,
         spec.seed,
         loop_cfg.steps,
+        loop_cfg.planner,
         loop_cfg.candidates,
         loop_cfg.horizon,
+        if loop_cfg.refine { " with QP refinement" } else { "" },
         rollout.total_return,
         rollout.pre_error_median().unwrap_or(f64::NAN),
         rollout.post_error_median().unwrap_or(f64::NAN),
@@ -227,7 +306,12 @@ pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
 }
 
 /// `limber demo`: the shipped GBAC cheetah, a joint disabled half-way through the rollout.
-pub fn demo(out: &Path, seed: u64, precision: Option<Precision>) -> Result<RolloutOutcome> {
+pub fn demo(
+    out: &Path,
+    seed: u64,
+    precision: Option<Precision>,
+    planner: Option<PlannerKind>,
+) -> Result<RolloutOutcome> {
     std::fs::create_dir_all(out).with_context(|| format!("create {}", out.display()))?;
     let checkpoint = out.join("checkpoint.safetensors");
     std::fs::write(&checkpoint, DEMO_CHECKPOINT)?;
@@ -235,16 +319,23 @@ pub fn demo(out: &Path, seed: u64, precision: Option<Precision>) -> Result<Rollo
     let steps = ck.meta::<Config>("config")?.eval.steps;
     rollout(&RolloutSpec {
         checkpoint,
-        task: None,
-        schedule: Some(Schedule::Switch {
-            at: steps / 2,
-            before: Perturbation::None,
-            after: Perturbation::DisabledJoint { joint: 3 },
+        task: Some(Task {
+            env: EnvKind::Cheetah,
+            description: Some("front thigh disabled half-way".into()),
+            steps: Some(steps),
+            mjcf: None,
+            schedule: Schedule::Switch {
+                at: steps / 2,
+                before: Perturbation::None,
+                after: Perturbation::DisabledJoint { joint: 3 },
+            },
         }),
         rule: None,
         seed,
         steps: Some(steps),
         precision,
+        planner,
+        budget: (None, None),
         out: out.to_path_buf(),
     })
 }
@@ -259,14 +350,17 @@ pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
     let cells = adapt::eval::evaluate(spec, &progress)?;
     bar.finish_and_clear();
     let table = adapt::eval::markdown(&cells, &spec.methods);
+    let errors = adapt::eval::error_markdown(&cells, &spec.methods);
     let tasks: String = spec.tasks.iter().collect();
     let methods: Vec<&str> = spec.methods.iter().map(|m| m.name()).collect();
     let md = format!(
-        "# Evaluation\n\nCommand: `limber eval --tasks {tasks} --methods {} --seeds {} --seed {}` ({:.0} s). Each cell: mean return over seeds (normalized: MB oracle = 1, worst method = 0).\n\n{table}",
+        "# Evaluation\n\nCommand: `limber eval --tasks {tasks} --methods {} --seeds {} --seed {}` with {} ({:.0} s). Each cell: mean return over seeds ± the half-width of its 95% interval (normalized: MB oracle = 1, worst method = 0).\n\n{table}\nMedian {}-step model error over the seeds, pre-update → post-update (✗: not lower after adapting):\n\n{errors}",
         methods.join(","),
         spec.seeds,
         spec.config.seed,
-        clock.elapsed().as_secs_f64()
+        spec.source,
+        clock.elapsed().as_secs_f64(),
+        spec.config.eval.error_horizon,
     );
     write(&spec.dir.join("eval.md"), &md)?;
     let value = serde_json::to_value(&cells)?;

@@ -82,6 +82,120 @@ fn a_killed_training_run_resumes_with_nothing_lost() {
         assert!(na == nb && ta.data() == tb.data(), "tensor {na} differs after resuming");
     }
     assert_eq!(a.metadata["iterations_done"], b.metadata["iterations_done"]);
+    // The resumed run's learning curve has every iteration, the killed part included.
+    let csv = std::fs::read_to_string(killed.join("learning_curve.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 3,
+        "a header and the small config's 3 iterations: {csv}"
+    );
+}
+
+#[test]
+fn training_writes_a_learning_curve_with_validation_losses_and_errors() {
+    let dir = temp("curve");
+    let config = dir.with_extension("toml");
+    let small = include_str!("../adapt/tests/small.toml").replace("batch = 128", "batch = 128\nvalidation_every = 3");
+    std::fs::write(&config, small).unwrap();
+    let (ok, stdout, err) = limber(&[
+        "train",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    // --json: one line per iteration with its validation loss and K-step errors, then a summary.
+    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3 + 1);
+    for r in &lines[..3] {
+        assert!(r["validation_loss"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["pre_error"].as_f64().unwrap() > 0.0 && r["post_error"].as_f64().unwrap() > 0.0);
+    }
+    assert!(
+        err.is_empty() || !err.contains('\r'),
+        "no progress bar with --json: {err}"
+    );
+    for f in [
+        "learning_curve.png",
+        "learning_curve.svg",
+        "learning_curve.csv",
+        "summary.md",
+    ] {
+        assert!(dir.join(f).metadata().unwrap().len() > 0, "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("learning_curve.csv")).unwrap();
+    let row: Vec<&str> = csv.lines().nth(3).unwrap().split(',').collect();
+    assert_eq!(row[0], "2");
+    assert!(
+        row[5].parse::<f64>().unwrap() > 0.0,
+        "validation loss in the CSV: {csv}"
+    );
+}
+
+#[test]
+fn a_task_file_runs_and_a_bad_value_names_its_field_and_file() {
+    let dir = temp("task-file");
+    std::fs::create_dir_all(&dir).unwrap();
+    let ck = dir.join("demo");
+    let (ok, _, err) = limber(&["demo", "--out", ck.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let ck = ck.join("checkpoint.safetensors");
+    let good = dir.join("bshin_then_ffoot.toml");
+    std::fs::write(
+        &good,
+        "env = \"cheetah\"\n[schedule]\nschedule = \"switch\"\nat = 50\nbefore = { kind = \"disabled_joint\", joint = 1 }\nafter = { kind = \"disabled_joint\", joint = 5 }\n",
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let args = |task: &std::path::Path| {
+        vec![
+            "rollout".to_string(),
+            "--checkpoint".into(),
+            ck.to_str().unwrap().into(),
+            "--task-file".into(),
+            task.to_str().unwrap().into(),
+            "--steps".into(),
+            "80".into(),
+            "--candidates".into(),
+            "100".into(),
+            "--planner".into(),
+            "icem".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--json".into(),
+        ]
+    };
+    let run = |task: &std::path::Path| {
+        let a = args(task);
+        limber(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let (ok, stdout, err) = run(&good);
+    assert!(ok, "{err}");
+    assert!(serde_json::from_str::<serde_json::Value>(stdout.lines().last().unwrap()).unwrap()["return"].is_f64());
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("planner: icem 100 × "), "{summary}");
+    let events = std::fs::read(out.join("rollout.mcap")).unwrap();
+    assert!(
+        String::from_utf8_lossy(&events).contains("disabled joint ffoot"),
+        "the switch is logged"
+    );
+    for (text, field) in [
+        ("env = \"cheetah\"\n[schedule]\nschedule = \"fixed\"\nkind = \"disabled_joint\"\njoint = 7\n", "schedule.joint = 7"),
+        ("env = \"ant\"\n[schedule]\nschedule = \"fixed\"\nkind = \"crippled_leg\"\nleg = 7\nshrink = false\n", "schedule.leg = 7"),
+        ("env = \"arm\"\n[schedule]\nschedule = \"fixed\"\nkind = \"object_force\"\ng = -1.0\n", "schedule.g = -1"),
+        ("env = \"cheetah\"\n[schedule]\nschedule = \"fixed\"\nkind = \"object_force\"\ng = 1.0\n", "applies to arm"),
+        ("env = \"cheetah-slope\"\n[schedule]\nschedule = \"fixed\"\nkind = \"terrain\"\nname = \"long\"\nwalls = [[490, 1.0]]\nwidth = 20\nheight = 1.0\n", "walls[0]"),
+        ("env = \"cheetah\"\nsteps = 10\nschedul = 1\n", "schedul"),
+    ] {
+        let bad = dir.join("bad.toml");
+        std::fs::write(&bad, text).unwrap();
+        let (ok, _, err) = run(&bad);
+        assert!(!ok, "{text} was accepted");
+        let line = err.lines().find(|l| l.starts_with("Error:")).unwrap_or(&err);
+        assert!(line.contains(field) && line.contains("bad.toml"), "{field}: {err}");
+    }
 }
 
 #[test]
