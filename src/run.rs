@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
 
-/// The GBAC checkpoint `limber demo` runs, produced by `limber train --preset quick` (README).
+/// The GBAC checkpoint `limber demo` runs, produced by `limber train --preset standard` (README).
 const DEMO_CHECKPOINT: &[u8] = include_bytes!("../assets/demo/cheetah_gbac.safetensors");
 
 fn bar() -> ProgressBar {

@@ -228,7 +228,11 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 .dir
                 .join("rollouts")
                 .join(format!("{}-{}-{seed}.json", task.id, method.name()));
-            let key = format!("{}\n{:?}", configs[t].to_toml(), loop_cfg);
+            // MPC on the true model depends on the planner settings alone, not on any training.
+            let key = match method {
+                Method::TrueModel => format!("{:?} {:?}", task.schedule, loop_cfg),
+                _ => format!("{}\n{:?}", configs[t].to_toml(), loop_cfg),
+            };
             if let Some(o) = Outcome::cached(&cache, &key) {
                 return Ok(o);
             }
