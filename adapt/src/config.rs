@@ -25,9 +25,14 @@ pub struct Config {
     pub mpc: MpcConfig,
     pub eval: EvalConfig,
     /// Overrides per env (`[per_env.ant.rule] alpha = 0.001`), merged over the tables above when
-    /// the config is resolved for that env.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    /// the config is resolved for that env. Not written back: a run folder records the values it
+    /// ran with.
+    #[serde(default, skip_serializing)]
     pub per_env: BTreeMap<String, toml::Table>,
+    /// Overrides per update rule (`[per_rule.rbac.train] meta_batch = 64`), merged after the
+    /// env's when the config is resolved for that rule. Not written back, as `per_env`.
+    #[serde(default, skip_serializing)]
+    pub per_rule: BTreeMap<String, toml::Table>,
     /// The document as written, before any `per_env` table was merged (so resolving for another
     /// env starts from the shared values, not from this env's overrides).
     #[serde(skip)]
@@ -203,6 +208,16 @@ impl Config {
                 .map_err(|e: String| parse_error(format!("per_env.{name}: {e}")))?;
             Self::resolve(&base, other, source_name)?;
         }
+        for name in config.per_rule.keys() {
+            let mut other = base.clone();
+            let rule = other
+                .entry("rule")
+                .or_insert_with(|| toml::Value::Table(Default::default()));
+            if let Some(r) = rule.as_table_mut() {
+                r.insert("kind".into(), name.as_str().into());
+            }
+            Self::resolve(&other, env, source_name).map_err(|e| parse_error(format!("per_rule.{name}: {e}")))?;
+        }
         Ok(config)
     }
 
@@ -253,13 +268,25 @@ impl Config {
             .and_then(|p| p.get(env.name()))
             .and_then(|t| t.as_table())
             .cloned();
-        let place = match overrides {
+        let mut place = match overrides {
             Some(o) => {
                 merge(&mut doc, o);
                 format!(" (with per_env.{env})")
             }
             None => String::new(),
         };
+        let rule = doc
+            .get("rule")
+            .and_then(|r| r.get("kind"))
+            .and_then(|k| k.as_str())
+            .map(str::to_string);
+        if let Some(o) = rule
+            .as_ref()
+            .and_then(|r| base.get("per_rule")?.get(r)?.as_table().cloned())
+        {
+            merge(&mut doc, o);
+            place += &format!(" (with per_rule.{})", rule.unwrap_or_default());
+        }
         // "auto": bf16 on AMX tiles where the CPU has them, else f32; the run records which.
         if let Some(mpc) = doc.get_mut("mpc").and_then(|m| m.as_table_mut()) {
             if mpc.get("precision").and_then(|p| p.as_str()) == Some("auto") {

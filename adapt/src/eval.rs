@@ -104,9 +104,11 @@ pub struct EvalSpec {
 /// Trains (or loads, when the cache holds a finished run of the same config) one model.
 fn model(cfg: &Config, dir: &Path) -> Result<Learner, EvalError> {
     let text = cfg.to_toml();
+    // The values a model was trained with, whatever else the stored file says.
     let stale = std::fs::read_to_string(dir.join("config.toml"))
-        .map(|t| t != text)
-        .unwrap_or(true);
+        .ok()
+        .and_then(|t| Config::from_toml(&t, "cached config").ok())
+        .is_none_or(|stored| stored.to_toml() != text);
     if stale {
         let _ = std::fs::remove_dir_all(dir);
         std::fs::create_dir_all(dir).map_err(|e| EvalError::Spec(format!("create {}: {e}", dir.display())))?;
@@ -191,7 +193,8 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 continue;
             }
             let mut cfg = task_cfg.clone();
-            cfg.rule.kind = rule_of(method);
+            let kind = serde_json::to_value(rule_of(method)).expect("a rule serializes");
+            cfg.set("rule.kind", kind.as_str().unwrap_or_default(), "eval")?;
             let name = match method {
                 Method::MbOracle => {
                     cfg.train.task = Some(task.id);

@@ -238,7 +238,9 @@ impl Learner {
             RuleKind::Rbac => {
                 for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
                     let windows: Vec<_> = (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
-                    sum += self.descend(&self.sequence_loss(&windows));
+                    let (mut g, l) = self.sequence_gradient(&windows);
+                    self.step(&mut g);
+                    sum += l;
                     n += 1;
                 }
             }
@@ -367,6 +369,44 @@ impl Learner {
             }
         }
         total.expect("k > 0").mul_scalar(1.0 / k as f32)
+    }
+
+    /// The gradient of RBAC's sequence loss over `windows` and the loss: the windows are split
+    /// into one chunk per thread, each chunk's graph built and differentiated on its own thread
+    /// (the LSTM's small per-step products leave a core idle otherwise), and the chunks' gradients
+    /// summed in order, weighted by their share of the windows.
+    fn sequence_gradient(&self, windows: &[(Batch, Batch)]) -> (Vec<Tensor<f32>>, f32) {
+        use rayon::prelude::*;
+        let size = windows.len().div_ceil(rayon::current_num_threads()).max(1);
+        let per: Vec<(Vec<Tensor<f32>>, f32, f32)> = windows
+            .par_chunks(size)
+            .map(|chunk| {
+                let loss = self.sequence_loss(chunk);
+                let share = chunk.len() as f32 / windows.len() as f32;
+                let g = dynamics::grad(&loss, &self.params.vars, false)
+                    .into_iter()
+                    .map(|g| g.value().clone())
+                    .collect();
+                (g, loss.item(), share)
+            })
+            .collect();
+        let mut total: Vec<Vec<f32>> = per[0].0.iter().map(|g| vec![0.0; g.len()]).collect();
+        let mut loss = 0.0;
+        for (g, l, share) in &per {
+            for (t, gi) in total.iter_mut().zip(g) {
+                t.iter_mut().zip(gi.data()).for_each(|(t, x)| *t += share * x);
+            }
+            loss += share * l;
+        }
+        let shapes = per[0].0.iter().map(|g| g.shape());
+        (
+            total
+                .into_iter()
+                .zip(shapes)
+                .map(|(v, s)| Tensor::from_vec(v, s))
+                .collect(),
+            loss,
+        )
     }
 
     /// One Adam step on `loss`'s gradient with respect to θ; returns the loss.
@@ -557,4 +597,47 @@ fn describe(a: &Architecture) -> String {
         "env {} with obs {}, act {}, hidden {:?}{blind}",
         a.env, a.obs, a.act, a.hidden
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn rbac_chunked_gradient_equals_the_whole_batch_gradient() {
+        let arch = Architecture {
+            env: EnvKind::Cheetah,
+            obs: 3,
+            act: 2,
+            hidden: vec![8],
+            recurrent: true,
+            blind: vec![],
+        };
+        let rule = RuleConfig {
+            kind: RuleKind::Rbac,
+            steps: 1,
+            alpha: 0.01,
+            order: Order::Second,
+            learn_step_sizes: false,
+        };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let learner = Learner::new(arch, rule, 1e-3, &mut rng);
+        let batch = |n: usize, rng: &mut rand::rngs::StdRng| Batch {
+            s: (0..n * 3).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            a: (0..n * 2).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            next: (0..n * 3).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        };
+        // 7 windows: chunks of unequal size on two threads.
+        let windows: Vec<(Batch, Batch)> = (0..7).map(|_| (batch(4, &mut rng), batch(3, &mut rng))).collect();
+        let (chunked, loss) = learner.sequence_gradient(&windows);
+        let whole = learner.sequence_loss(&windows);
+        let reference = dynamics::grad(&whole, &learner.params.vars, false);
+        assert!((loss - whole.item()).abs() < 1e-5 * whole.item().abs().max(1.0));
+        for (c, r) in chunked.iter().zip(&reference) {
+            for (x, y) in c.data().iter().zip(r.value().data()) {
+                assert!((x - y).abs() < 1e-5 * y.abs().max(1e-3), "{x} vs {y}");
+            }
+        }
+    }
 }

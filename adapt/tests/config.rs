@@ -64,3 +64,25 @@ fn bad_keys_and_values_name_themselves_and_the_file() {
     let e = err(&standard.replace("candidates = 2500", "candidates = 0"));
     assert!(e.contains("eval.candidates"), "{e}");
 }
+
+#[test]
+fn a_rule_picks_its_per_rule_table_for_every_env() {
+    let mut cfg = Config::preset("standard").unwrap();
+    assert_eq!(cfg.train.meta_batch, 16);
+    cfg.set("rule.kind", "rbac", "--rule").unwrap();
+    assert_eq!(cfg.train.meta_batch, 64);
+    let ant = cfg.for_env(EnvKind::Ant, "test").unwrap();
+    assert_eq!((ant.train.meta_batch, ant.train.k), (64, 10));
+    cfg.set("rule.kind", "mb", "--rule").unwrap();
+    assert_eq!(cfg.train.meta_batch, 16);
+    let e = Config::from_toml(
+        &format!(
+            "{}\n[per_rule.rbac.train]\nmeta_bach = 3\n",
+            adapt::config::STANDARD.replace("[per_rule.rbac.train]\nmeta_batch = 64\n", "")
+        ),
+        "my.toml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("per_rule.rbac") && e.contains("meta_bach"), "{e}");
+}
