@@ -252,8 +252,9 @@ impl Config {
                 .expect("config sections are tables");
         }
         table.insert(last.into(), value.into());
-        let env = match base.get("env").map(|v| v.clone().try_into::<EnvKind>()) {
-            Some(Ok(env)) => env,
+        // The env this config was resolved for, unless the env itself is what changes.
+        let env = match (dotted, base.get("env").map(|v| v.clone().try_into::<EnvKind>())) {
+            ("env", Some(Ok(env))) => env,
             _ => self.env,
         };
         *self = Self::resolve(&base, env, source_name)?;

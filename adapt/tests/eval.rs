@@ -6,9 +6,10 @@ use adapt::eval::{evaluate, EvalSpec, Method};
 #[test]
 fn the_eval_table_is_reproducible_and_normalized() {
     let mut config = Config::from_toml(include_str!("small.toml"), "small.toml").unwrap();
-    config.train.iterations = 2;
-    config.mpc.candidates = 50;
-    config.mpc.horizon = 3;
+    // Through the document, so the values hold for every env the eval resolves the config for.
+    config.set("train.iterations", 2i64, "test").unwrap();
+    config.set("mpc.candidates", 50i64, "test").unwrap();
+    config.set("mpc.horizon", 3i64, "test").unwrap();
     let dir = std::env::temp_dir().join(format!("limber-eval-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let spec = EvalSpec {
