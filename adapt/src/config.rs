@@ -216,12 +216,13 @@ impl Config {
             if let Some(r) = rule.as_table_mut() {
                 r.insert("kind".into(), name.as_str().into());
             }
-            Self::resolve(&other, env, source_name).map_err(|e| parse_error(format!("per_rule.{name}: {e}")))?;
+            Self::resolve(&other, env, source_name)?;
         }
         Ok(config)
     }
 
-    /// This config for `env`: the document's shared values with `per_env.ENV` merged over them.
+    /// This config for `env`: the document's shared values with `per_env.ENV` (and the rule's
+    /// `per_rule` table) merged over them.
     pub fn for_env(&self, env: EnvKind, source_name: &str) -> Result<Self, ConfigError> {
         match &self.base {
             Some(base) => Self::resolve(base, env, source_name),
