@@ -81,22 +81,21 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
         &cfg,
         dir,
         resume,
-        &mut |what, done, total| {
-            let it: u64 = what
-                .strip_prefix("iteration ")
-                .and_then(|w| w.split(':').next())
-                .and_then(|n| n.parse().ok())
-                .unwrap_or(0);
-            let rollout: Option<(u64, u64)> = what.split("rollout ").nth(1).and_then(|r| {
-                let (a, b) = r.split_once('/')?;
-                Some((a.parse().ok()?, b.parse().ok()?))
-            });
-            let within = match rollout {
-                Some((r, n)) => 800 * ((r - 1) * total.max(1) + done) / (n * total.max(1)),
-                None => 800,
+        &mut |it, phase| {
+            let (message, within) = match phase {
+                adapt::train::Phase::Rollout {
+                    rollout,
+                    rollouts,
+                    step,
+                    steps,
+                } => (
+                    format!("iteration {it}: rollout {rollout}/{rollouts}"),
+                    (800 * ((rollout - 1) * steps + step) / (rollouts * steps).max(1)) as u64,
+                ),
+                adapt::train::Phase::Fitting => (format!("iteration {it}: fitting"), 800),
             };
-            bar.set_message(what.to_string());
-            bar.set_position(it * 1000 + within);
+            bar.set_message(message);
+            bar.set_position(it as u64 * 1000 + within);
         },
         |r| {
             bar.set_position((r.iteration as u64 + 1) * 1000);

@@ -115,7 +115,7 @@ fn model(cfg: &Config, dir: &Path) -> Result<Learner, EvalError> {
         std::fs::write(dir.join("config.toml"), &text)
             .map_err(|e| EvalError::Spec(format!("write {}: {e}", dir.display())))?;
     }
-    Ok(train(cfg, dir, true, &mut |_, _, _| {}, |_| {})?)
+    Ok(train(cfg, dir, true, &mut |_, _| {}, |_| {})?)
 }
 
 /// What one (task, method, seed) rollout gave.

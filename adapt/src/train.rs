@@ -55,8 +55,22 @@ pub struct IterationReport {
     pub seconds: f64,
 }
 
-/// Progress events for a progress bar: (what, done, total).
-pub type Progress<'a> = &'a mut dyn FnMut(&str, u64, u64);
+/// Where a training run is, for a progress bar.
+#[derive(Clone, Copy, Debug)]
+pub enum Phase {
+    /// Step `step` (from 1) of `steps` of on-policy rollout `rollout` (from 1) of `rollouts`.
+    Rollout {
+        rollout: usize,
+        rollouts: usize,
+        step: usize,
+        steps: usize,
+    },
+    /// Fitting the model on the aggregate.
+    Fitting,
+}
+
+/// Progress events: (iteration, phase).
+pub type Progress<'a> = &'a mut dyn FnMut(usize, Phase);
 
 /// The model `cfg` trains for `env`; a `model.blind` name the env does not observe is an error.
 pub fn architecture(cfg: &Config, env: &Env) -> Result<Architecture, TrainError> {
@@ -178,9 +192,13 @@ pub fn train(
                 let loop_cfg = LoopConfig::training(cfg, t.steps, seed);
                 let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, |s| {
                     progress(
-                        &format!("iteration {it}: rollout {}/{n}", r + 1),
-                        s as u64 + 1,
-                        t.steps as u64,
+                        it,
+                        Phase::Rollout {
+                            rollout: r + 1,
+                            rollouts: n,
+                            step: s + 1,
+                            steps: t.steps,
+                        },
                     )
                 })?;
                 returns += rollout.total_return;
@@ -188,7 +206,7 @@ pub fn train(
             };
             data.push(path);
         }
-        progress(&format!("iteration {it}: fitting"), 0, 1);
+        progress(it, Phase::Fitting);
         let every = t.validation_every;
         let is_validation = |i: usize| every > 0 && i % every == every - 1;
         let (fitted, validation) = if every > 0 {

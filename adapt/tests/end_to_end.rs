@@ -24,7 +24,7 @@ fn dir(name: &str) -> PathBuf {
 
 fn trained(env: EnvKind, name: &str) -> (Learner, Config) {
     let cfg = small(env);
-    let learner = train(&cfg, &dir(name), false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let learner = train(&cfg, &dir(name), false, &mut |_, _| {}, |_| {}).unwrap();
     (learner, cfg)
 }
 
@@ -70,13 +70,13 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
     let mut cfg = small(EnvKind::Cheetah);
     cfg.train.iterations = 2;
     let d = dir("resume");
-    train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    train(&cfg, &d, false, &mut |_, _| {}, |_| {}).unwrap();
     cfg.train.iterations = 3;
-    let resumed = train(&cfg, &d, true, &mut |_, _, _| {}, |r| {
+    let resumed = train(&cfg, &d, true, &mut |_, _| {}, |r| {
         assert_eq!(r.iteration, 2, "only the missing iteration runs")
     })
     .unwrap();
-    let whole = train(&cfg, &dir("whole"), false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let whole = train(&cfg, &dir("whole"), false, &mut |_, _| {}, |_| {}).unwrap();
     assert_eq!(resumed.params.values(), whole.params.values());
     assert_eq!(resumed.adam.t, whole.adam.t);
 }
@@ -86,7 +86,7 @@ fn a_checkpoint_for_another_env_or_architecture_is_refused_by_name() {
     let mut cfg = small(EnvKind::Cheetah);
     cfg.train.iterations = 1;
     let d = dir("mismatch");
-    let learner = train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let learner = train(&cfg, &d, false, &mut |_, _| {}, |_| {}).unwrap();
     let mut other = learner.arch.clone();
     other.env = EnvKind::Ant;
     let e = Learner::load(&d.join(CHECKPOINT), Some(&other))
@@ -136,7 +136,7 @@ fn learned_step_sizes_are_trained_saved_and_used() {
     let mut cfg = small(EnvKind::Cheetah);
     cfg.rule.learn_step_sizes = true;
     let d = dir("psi");
-    let learner = train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let learner = train(&cfg, &d, false, &mut |_, _| {}, |_| {}).unwrap();
     let (psi, adam) = learner.psi.as_ref().expect("ψ is learned");
     let moved = psi
         .vars
@@ -157,7 +157,7 @@ fn rbac_hidden_state_lowers_the_model_error_after_warm_up() {
     cfg.rule.kind = RuleKind::Rbac;
     cfg.model.lstm = vec![64];
     let d = dir("rbac");
-    let learner = train(&cfg, &d, false, &mut |_, _, _| {}, |_| {}).unwrap();
+    let learner = train(&cfg, &d, false, &mut |_, _| {}, |_| {}).unwrap();
     assert!(learner.arch.recurrent);
     let (loaded, _) = Learner::load(&d.join(CHECKPOINT), Some(&learner.arch)).unwrap();
     let (pre, post, _) = medians(&loaded, &cfg, suite::test_task('a').unwrap().schedule, 1);
