@@ -139,8 +139,7 @@ fn load_data(path: &Path, obs: usize, act: usize, paths: usize) -> Result<Datase
 
 /// The learning curve of a training run: every finished iteration's report, from its checkpoint.
 pub fn history(dir: &Path) -> Result<Vec<IterationReport>, TrainError> {
-    let (_, ck) = Learner::load(&dir.join(CHECKPOINT), None)?;
-    Ok(ck.meta("history")?)
+    Ok(Checkpoint::<f32>::load(dir.join(CHECKPOINT))?.meta("history")?)
 }
 
 /// Trains in `dir` (created if needed). With `resume`, continues after the last checkpoint there.
@@ -209,10 +208,14 @@ pub fn train(
         progress(it, Phase::Fitting);
         let every = t.validation_every;
         let is_validation = |i: usize| every > 0 && i % every == every - 1;
+        // Without validation paths the aggregate is fitted as it is (no copy of it).
         let (fitted, validation) = if every > 0 {
-            (data.subset(|i| !is_validation(i)), Some(data.subset(is_validation)))
+            (
+                std::borrow::Cow::Owned(data.subset(|i| !is_validation(i))),
+                Some(data.subset(is_validation)),
+            )
         } else {
-            (data.clone(), None)
+            (std::borrow::Cow::Borrowed(&data), None)
         };
         let fit = learner.fit(&fitted, validation.as_ref(), cfg, &mut rng);
         let (pre_error, post_error) = match &validation {
