@@ -758,6 +758,10 @@ impl Env {
         self.sim.ctrl()
     }
 
+    pub(crate) fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
     pub(crate) fn parts(&self) -> (&Sim, &ObsSpec, &Controls) {
         (&self.sim, &self.obs, &self.controls)
     }

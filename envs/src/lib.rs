@@ -1,11 +1,13 @@
 //! MuJoCo environments, perturbations and the thesis task suite. Knows nothing about learning.
 //! `mujoco` is the only module that touches MuJoCo's API; `env` builds GrBAL's worlds on it;
 //! `perturb`, `suite` and `task` are perturbations, schedules and tasks as data (`task`: a user's,
-//! from TOML); `rollout` runs the true model in parallel for planners.
+//! from TOML); `rollout` runs the true model in parallel for planners; `render` draws snapshots with
+//! MuJoCo's renderer (offscreen EGL) and lists their geoms for 3-D viewers.
 
 pub mod env;
 pub mod mujoco;
 pub mod perturb;
+pub mod render;
 pub mod reward;
 pub mod rollout;
 pub mod suite;

@@ -92,10 +92,11 @@ pub enum Obj {
     Actuator,
     Hfield,
     Key,
+    Camera,
 }
 
 impl Obj {
-    fn raw(self) -> ObjBase {
+    pub(crate) fn raw(self) -> ObjBase {
         match self {
             Obj::Body => ObjBase::mjOBJ_BODY,
             Obj::Joint => ObjBase::mjOBJ_JOINT,
@@ -103,6 +104,7 @@ impl Obj {
             Obj::Actuator => ObjBase::mjOBJ_ACTUATOR,
             Obj::Hfield => ObjBase::mjOBJ_HFIELD,
             Obj::Key => ObjBase::mjOBJ_KEY,
+            Obj::Camera => ObjBase::mjOBJ_CAMERA,
         }
     }
 
@@ -114,6 +116,7 @@ impl Obj {
             Obj::Actuator => "actuator",
             Obj::Hfield => "height field",
             Obj::Key => "keyframe",
+            Obj::Camera => "camera",
         }
     }
 }
@@ -381,6 +384,18 @@ impl Sim {
             }
         }
         data.qpos()[0]
+    }
+
+    /// The data (and through it the model) for MuJoCo's renderer in [`crate::render`].
+    pub(crate) fn data_mut(&mut self) -> &mut MjData<Box<MjModel>> {
+        &mut self.data
+    }
+
+    /// Makes the offscreen framebuffer at least `width` × `height`; a visual setting only.
+    pub(crate) fn ensure_offscreen(&mut self, width: usize, height: usize) {
+        let global = &mut self.model_mut().vis_mut().global;
+        global.offwidth = global.offwidth.max(width as i32);
+        global.offheight = global.offheight.max(height as i32);
     }
 
     /// A shared, read-only copy of the current (perturbed) model, for parallel rollouts.
