@@ -8,12 +8,14 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 mod plots;
 mod run;
 mod runlog;
+mod video;
 
 use adapt::config::RuleKind;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use dynamics::infer::Precision;
 use dynamics::meta::Order;
+use envs::render::{Camera, RenderOptions};
 use envs::EnvKind;
 use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
 use mpc::PlannerKind;
@@ -67,8 +69,12 @@ enum Command {
         #[arg(long)]
         task_file: Option<PathBuf>,
         /// Override the checkpoint's update rule (mb, de, gbac).
-        #[arg(long, value_parser = parse_rule)]
+        #[arg(long, value_parser = parse_rule, conflicts_with = "compare")]
         rule: Option<RuleKind>,
+        /// Several rules on the same seed (e.g. mb,gbac): a run folder each in OUT/RULE, and with
+        /// --video one side-by-side video.
+        #[arg(long, value_parser = parse_rule, value_delimiter = ',')]
+        compare: Vec<RuleKind>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long)]
@@ -87,7 +93,9 @@ enum Command {
         horizon: Option<usize>,
         #[arg(long, default_value = "runs/rollout")]
         out: PathBuf,
-        /// Print one JSON line.
+        #[command(flatten)]
+        video: VideoArgs,
+        /// Print one JSON line (one per rule with --compare).
         #[arg(long)]
         json: bool,
     },
@@ -105,6 +113,8 @@ enum Command {
         /// rs, cem, icem or mppi, instead of the checkpoint's mpc.planner.
         #[arg(long)]
         planner: Option<PlannerKind>,
+        #[command(flatten)]
+        video: VideoArgs,
         /// Last line: {"return", "pre_error_median", "post_error_median"}.
         #[arg(long)]
         json: bool,
@@ -216,6 +226,43 @@ enum Bench {
     },
 }
 
+#[derive(Args)]
+struct VideoArgs {
+    /// Also render OUT/rollout.mp4 (H.264, real time, with an overlay) and log the frames on
+    /// /camera; needs EGL (README, "Videos").
+    #[arg(long)]
+    video: bool,
+    /// Video frame size, WIDTHxHEIGHT (even numbers).
+    #[arg(long, default_value = "320x240", value_parser = parse_size)]
+    video_size: (usize, usize),
+    /// auto (a side view following the torso; the arm: a fixed view of the reach), free (the
+    /// whole model) or the name of a camera in the MJCF.
+    #[arg(long, default_value = "auto")]
+    camera: Camera,
+}
+
+impl VideoArgs {
+    fn options(&self) -> Option<RenderOptions> {
+        self.video.then(|| RenderOptions {
+            width: self.video_size.0,
+            height: self.video_size.1,
+            camera: self.camera.clone(),
+        })
+    }
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("video size '{s}': expected WIDTHxHEIGHT with even numbers from 16 to 4096, e.g. 640x480");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h): (usize, usize) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    let ok = |v: usize| (16..=4096).contains(&v) && v.is_multiple_of(2);
+    if ok(w) && ok(h) {
+        Ok((w, h))
+    } else {
+        Err(bad())
+    }
+}
+
 fn parse_env(s: &str) -> Result<EnvKind, String> {
     s.parse()
 }
@@ -230,20 +277,30 @@ fn parse_rule(s: &str) -> Result<RuleKind, String> {
     }
 }
 
-fn print_rollout(o: &run::RolloutOutcome, json: bool) {
+fn print_rollouts(outcomes: &[run::RolloutOutcome], json: bool) {
+    for o in outcomes {
+        print_rollout(o, json, outcomes.len() > 1);
+    }
+}
+
+/// The summary line of a rollout (`labelled` with its rule when several ran).
+fn print_rollout(o: &run::RolloutOutcome, json: bool, labelled: bool) {
     let r = &o.rollout;
     let (ret, pre, post) = (r.total_return, r.pre_error_median(), r.post_error_median());
     for f in &o.files {
         eprintln!("wrote {}", f.display());
     }
+    let rule = run::rule_name(o.rule);
     if json {
-        println!(
-            "{}",
-            serde_json::json!({"return": ret, "pre_error_median": pre, "post_error_median": post})
-        );
+        let mut v = serde_json::json!({"return": ret, "pre_error_median": pre, "post_error_median": post});
+        if labelled {
+            v["rule"] = rule.into();
+        }
+        println!("{v}");
     } else {
         println!(
-            "return {ret:.2}; median {}-step model error: pre-update {:.4}, post-update {:.4}",
+            "{}return {ret:.2}; median {}-step model error: pre-update {:.4}, post-update {:.4}",
+            if labelled { format!("{rule}: ") } else { String::new() },
             r.error_horizon,
             pre.unwrap_or(f64::NAN),
             post.unwrap_or(f64::NAN)
@@ -418,6 +475,7 @@ fn main() -> Result<()> {
             task,
             task_file,
             rule,
+            compare,
             seed,
             steps,
             precision,
@@ -425,6 +483,7 @@ fn main() -> Result<()> {
             candidates,
             horizon,
             out,
+            video,
             json,
         } => {
             let task = match (task, task_file) {
@@ -438,15 +497,20 @@ fn main() -> Result<()> {
             let spec = run::RolloutSpec {
                 checkpoint,
                 task,
-                rule,
+                rules: if compare.is_empty() {
+                    rule.into_iter().collect()
+                } else {
+                    compare
+                },
                 seed,
                 steps,
                 precision,
                 planner,
                 budget: (candidates, horizon),
+                video: video.options(),
                 out,
             };
-            print_rollout(&run::rollout(&spec)?, json);
+            print_rollouts(&run::rollout(&spec)?, json);
         }
         Command::Errors { run: dir } => {
             let (pre, post, files) = run::errors(&dir)?;
@@ -460,8 +524,13 @@ fn main() -> Result<()> {
             seed,
             precision,
             planner,
+            video,
             json,
-        } => print_rollout(&run::demo(&out, seed, precision, planner)?, json),
+        } => print_rollout(
+            &run::demo(&out, seed, precision, planner, video.options())?,
+            json,
+            false,
+        ),
         Command::Eval {
             preset,
             config,

@@ -10,7 +10,7 @@ use std::path::Path;
 const PRE: RGBColor = RGBColor(200, 80, 60);
 const POST: RGBColor = RGBColor(40, 110, 190);
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The font ships with the binary, so PNG text needs no system fonts.

@@ -1,5 +1,6 @@
 //! `limber train`, `rollout`, `errors` and `demo`: run folders, progress bars, summaries.
 
+use crate::video::{self, Recording};
 use crate::{plots, runlog};
 use adapt::closed_loop::{self, LoopConfig, Rollout};
 use adapt::config::{Config, RuleConfig, RuleKind};
@@ -7,7 +8,8 @@ use adapt::learner::Learner;
 use anyhow::{bail, Context, Result};
 use dynamics::infer::{NoAmx, Precision};
 use dynamics::kernels::amx;
-use envs::{EnvKind, Perturbation, Schedule, Task};
+use envs::render::{RenderOptions, Scene, Snapshot};
+use envs::{Env, EnvKind, Perturbation, Schedule, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
@@ -175,7 +177,9 @@ pub struct RolloutSpec {
     pub checkpoint: PathBuf,
     /// What to run (default: the checkpoint's env unperturbed).
     pub task: Option<Task>,
-    pub rule: Option<RuleKind>,
+    /// The update rules to run on the same seed (one, or several side by side with `--compare`);
+    /// empty: the checkpoint's rule.
+    pub rules: Vec<RuleKind>,
     pub seed: u64,
     pub steps: Option<usize>,
     /// Override the checkpoint's `mpc.precision`.
@@ -184,15 +188,28 @@ pub struct RolloutSpec {
     pub planner: Option<PlannerKind>,
     /// Override the test budget (`eval.candidates`, `eval.horizon`).
     pub budget: (Option<usize>, Option<usize>),
+    /// Render `rollout.mp4` (and `/camera` in the log) with these options.
+    pub video: Option<RenderOptions>,
     pub out: PathBuf,
 }
 
 pub struct RolloutOutcome {
+    pub rule: RuleKind,
     pub rollout: Rollout,
     pub files: Vec<PathBuf>,
 }
 
-pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
+/// What every rollout of one command shares: the model, the resolved config, the task's env.
+struct Setup {
+    checkpoint: PathBuf,
+    learner: Learner,
+    cfg: Config,
+    env: Env,
+    loop_cfg: LoopConfig,
+    label: String,
+}
+
+fn setup(spec: &RolloutSpec) -> Result<Setup> {
     let (learner, ck) = Learner::load(&spec.checkpoint, None)?;
     let mut cfg: Config = ck.meta("config")?;
     let task = match &spec.task {
@@ -205,19 +222,15 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
             schedule: Schedule::Fixed(Perturbation::None),
         },
     };
-    let (env_kind, label) = (task.env, task.describe());
-    if env_kind != learner.arch.env {
+    if task.env != learner.arch.env {
         bail!(
-            "checkpoint {} is for env {}, the task needs {env_kind}",
+            "checkpoint {} is for env {}, the task needs {}",
             spec.checkpoint.display(),
-            learner.arch.env
+            learner.arch.env,
+            task.env
         );
     }
-    let mut env = task.env()?;
-    let rule = RuleConfig {
-        kind: spec.rule.unwrap_or(learner.rule.kind),
-        ..learner.rule.clone()
-    };
+    let env = task.env()?;
     cfg.mpc.precision = match spec.precision {
         Some(Precision::Bf16) if !amx::available() => bail!("{}", NoAmx),
         Some(p) => p,
@@ -228,7 +241,6 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         }
         None => cfg.mpc.precision,
     };
-    let precision = cfg.mpc.precision;
     let steps = spec.steps.or(task.steps).unwrap_or(cfg.eval.steps);
     cfg.mpc.planner = spec.planner.unwrap_or(cfg.mpc.planner);
     let (candidates, horizon) = cfg.test_budget();
@@ -238,32 +250,81 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         bail!("--candidates and --horizon must be positive");
     }
     let loop_cfg = LoopConfig::test(&cfg, steps, spec.seed);
-    std::fs::create_dir_all(&spec.out).with_context(|| format!("create {}", spec.out.display()))?;
+    Ok(Setup {
+        checkpoint: spec.checkpoint.clone(),
+        label: format!("{}, {}", task.env, task.describe()),
+        learner,
+        cfg,
+        env,
+        loop_cfg,
+    })
+}
+
+/// One closed-loop rollout with `rule`, and a snapshot every `stride` steps for the scene and
+/// the video.
+fn record(s: &Setup, rule: &RuleConfig, stride: usize) -> Result<(Rollout, Recording)> {
+    let mut env = s.env.clone();
     let bar = bar();
     bar.set_message(format!("rollout ({:?})", rule.kind));
-    bar.set_length(loop_cfg.steps as u64);
-    let rollout = closed_loop::run(&learner, &rule, &mut env, &loop_cfg, |t| bar.set_position(t as u64 + 1))?;
+    bar.set_length(s.loop_cfg.steps as u64);
+    let mut frames = vec![];
+    let rollout = closed_loop::run(&s.learner, rule, &mut env, &s.loop_cfg, |t, env| {
+        bar.set_position(t as u64 + 1);
+        if t % stride == 0 {
+            frames.push((t, Snapshot::of(env)));
+        }
+    })?;
     bar.finish_and_clear();
-    let mcap = spec.out.join("rollout.mcap");
-    runlog::write_mcap(&mcap, &rollout, env.observation_layout(), env.dt())?;
+    Ok((rollout, Recording { env, frames }))
+}
+
+/// A run folder for one rollout: MCAP log (with `/scene`, and `/camera` when there are frames),
+/// error plots, summary and the resolved config.
+fn write_run(
+    dir: &Path,
+    s: &Setup,
+    rule: &RuleConfig,
+    rollout: &Rollout,
+    recording: &Recording,
+    frames: Vec<(usize, Vec<u8>)>,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+    let mut scene = Scene::new(&recording.env);
+    let scenes = recording
+        .frames
+        .iter()
+        .map(|(t, snapshot)| Ok((*t, scene.geoms(snapshot)?)))
+        .collect::<Result<Vec<_>, envs::EnvError>>()?;
+    let mcap = dir.join("rollout.mcap");
+    let env = &recording.env;
+    runlog::write_mcap(
+        &mcap,
+        rollout,
+        env.observation_layout(),
+        env.dt(),
+        &runlog::Media { scenes, frames },
+    )?;
     let (rows, events) = runlog::read_errors(&mcap)?;
     let mut files = vec![mcap];
-    files.extend(plots::write_error_plots(&spec.out, &rows, &events)?);
+    files.extend(plots::write_error_plots(dir, &rows, &events)?);
     let mean = |f: fn(&closed_loop::StepRecord) -> f64| {
         rollout.records.iter().map(f).sum::<f64>() / rollout.records.len().max(1) as f64
     };
+    let loop_cfg = &s.loop_cfg;
     let md = format!(
-        "# Rollout\n\n- checkpoint: `{}`\n- env: {env_kind}, {label}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {precision}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
-        spec.checkpoint.display(),
+        "# Rollout\n\n- checkpoint: `{}`\n- env: {}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
+        s.checkpoint.display(),
+        s.label,
         rule.kind,
         rule.alpha,
         rule.steps,
         loop_cfg.window,
-        spec.seed,
+        loop_cfg.seed,
         loop_cfg.steps,
         loop_cfg.planner,
         loop_cfg.candidates,
         loop_cfg.horizon,
+        s.cfg.mpc.precision,
         if loop_cfg.refine { " with QP refinement" } else { "" },
         rollout.total_return,
         rollout.pre_error_median().unwrap_or(f64::NAN),
@@ -275,9 +336,9 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
         files.iter().map(|f| format!("`{}`", f.file_name().unwrap().to_string_lossy())).collect::<Vec<_>>().join(", "),
         k = loop_cfg.error_horizon,
     );
-    let summary = spec.out.join("summary.md");
+    let summary = dir.join("summary.md");
     write(&summary, &md)?;
-    write(&spec.out.join("config.toml"), &cfg.to_toml())?;
+    write(&dir.join("config.toml"), &s.cfg.to_toml())?;
     files.push(summary);
     if rollout.dropped() > 0 {
         eprintln!(
@@ -285,7 +346,76 @@ pub fn rollout(spec: &RolloutSpec) -> Result<RolloutOutcome> {
             rollout.dropped()
         );
     }
-    Ok(RolloutOutcome { rollout, files })
+    Ok(files)
+}
+
+/// Runs the spec's rules on the same seed. One rule writes its run folder into `out`; several
+/// (`--compare`) write `out/RULE/` each. With a video, `out/rollout.mp4` shows the rules side by
+/// side; the renderers open before any rollout, so a machine without EGL fails at once.
+pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
+    let s = setup(spec)?;
+    let rules: Vec<RuleConfig> = if spec.rules.is_empty() {
+        vec![s.learner.rule.clone()]
+    } else {
+        spec.rules
+            .iter()
+            .map(|&kind| RuleConfig {
+                kind,
+                ..s.learner.rule.clone()
+            })
+            .collect()
+    };
+    let mut renderers = match &spec.video {
+        Some(options) => video::renderers(&vec![&s.env; rules.len()], options)?,
+        None => vec![],
+    };
+    std::fs::create_dir_all(&spec.out).with_context(|| format!("create {}", spec.out.display()))?;
+    let stride = video::frame_stride(s.env.dt());
+    let runs = rules
+        .iter()
+        .map(|rule| record(&s, rule, stride))
+        .collect::<Result<Vec<_>>>()?;
+    let mp4 = spec.out.join("rollout.mp4");
+    let mut frames = if spec.video.is_some() {
+        let panes: Vec<video::Pane> = rules
+            .iter()
+            .zip(&runs)
+            .map(|(rule, (rollout, recording))| video::Pane {
+                label: (rules.len() > 1).then(|| rule_name(rule.kind).to_uppercase()),
+                recording,
+                rollout,
+            })
+            .collect();
+        video::write(&mp4, &panes, &mut renderers, s.env.dt(), stride)?
+    } else {
+        vec![vec![]; rules.len()]
+    };
+    let mut outcomes = vec![];
+    for (i, (rule, (rollout, recording))) in rules.iter().zip(runs).enumerate() {
+        let dir = if rules.len() == 1 {
+            spec.out.clone()
+        } else {
+            spec.out.join(rule_name(rule.kind))
+        };
+        let mut files = write_run(&dir, &s, rule, &rollout, &recording, std::mem::take(&mut frames[i]))?;
+        if spec.video.is_some() && i == 0 {
+            files.insert(0, mp4.clone());
+        }
+        outcomes.push(RolloutOutcome {
+            rule: rule.kind,
+            rollout,
+            files,
+        });
+    }
+    Ok(outcomes)
+}
+
+/// A rule's name on the command line (`mb`, `de`, `gbac`, `rbac`).
+pub fn rule_name(kind: RuleKind) -> String {
+    serde_json::to_value(kind)
+        .ok()
+        .and_then(|v| v.as_str().map(String::from))
+        .unwrap_or_default()
 }
 
 /// `limber errors RUN`: the plots and CSV from a run folder's `rollout.mcap`.
@@ -310,6 +440,7 @@ pub fn demo(
     seed: u64,
     precision: Option<Precision>,
     planner: Option<PlannerKind>,
+    video: Option<RenderOptions>,
 ) -> Result<RolloutOutcome> {
     std::fs::create_dir_all(out).with_context(|| format!("create {}", out.display()))?;
     let checkpoint = out.join("checkpoint.safetensors");
@@ -329,14 +460,16 @@ pub fn demo(
                 after: Perturbation::DisabledJoint { joint: 3 },
             },
         }),
-        rule: None,
+        rules: vec![],
         seed,
         steps: Some(steps),
         precision,
         planner,
         budget: (None, None),
+        video,
         out: out.to_path_buf(),
     })
+    .map(|mut outcomes| outcomes.remove(0))
 }
 
 /// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.

@@ -186,13 +186,14 @@ pub fn planner_reward(env: &Env) -> impl Fn(&[f32], &[f32], &[f32], &mut [f32]) 
 /// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`.
 /// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) carries its hidden
 /// state over the episode, advanced with every real transition (pre-update = the zero state).
-/// The planner keeps its warm start (iCEM, MPPI) from step to step.
+/// The planner keeps its warm start (iCEM, MPPI) from step to step. `on_step(t, env)` sees the env
+/// after each step (progress bars, snapshots for videos).
 pub fn run(
     learner: &Learner,
     rule: &RuleConfig,
     env: &mut Env,
     cfg: &LoopConfig,
-    mut on_step: impl FnMut(usize),
+    mut on_step: impl FnMut(usize, &Env),
 ) -> Result<Rollout, EnvError> {
     let (o, a) = (env.obs_dim(), env.act_dim());
     let reward = planner_reward(env);
@@ -260,7 +261,7 @@ pub fn run(
         path.act.extend(&action);
         path.obs.extend(&step.obs);
         if k == 0 {
-            on_step(t);
+            on_step(t, env);
             continue;
         }
         if models.len() == k {
@@ -273,7 +274,7 @@ pub fn run(
             records[first].pre_error = Some(k_step_error(&prior, &mut ws, &path, first, k, std));
             records[first].post_error = Some(k_step_error(&models[0], &mut ws, &path, first, k, std));
         }
-        on_step(t);
+        on_step(t, env);
     }
     Ok(Rollout {
         records,

@@ -255,7 +255,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 } else {
                     rule.kind
                 };
-                let r = run(learner, &rule, &mut env, &loop_cfg, |_| {})?;
+                let r = run(learner, &rule, &mut env, &loop_cfg, |_, _| {})?;
                 Outcome {
                     ret: r.total_return,
                     pre: r.pre_error_median(),

@@ -189,7 +189,7 @@ pub fn train(
                 path
             } else {
                 let loop_cfg = LoopConfig::training(cfg, t.steps, seed);
-                let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, |s| {
+                let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, |s, _| {
                     progress(
                         it,
                         Phase::Rollout {

@@ -32,7 +32,7 @@ fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f
     let mut env = Env::new(cfg.env).unwrap();
     env.set_schedule(schedule);
     let loop_cfg = LoopConfig::test(cfg, cfg.eval.steps, seed);
-    let r = run(learner, &learner.rule, &mut env, &loop_cfg, |_| {}).unwrap();
+    let r = run(learner, &learner.rule, &mut env, &loop_cfg, |_, _| {}).unwrap();
     assert_eq!(
         r.records.iter().filter(|s| s.post_error.is_some()).count(),
         cfg.eval.steps + 1 - cfg.eval.error_horizon
@@ -191,7 +191,7 @@ fn every_planner_runs_in_the_closed_loop_seeded_and_the_filter_limits_commands()
             &learner.rule,
             &mut env,
             &LoopConfig::test(cfg, cfg.eval.steps, 3),
-            |_| {},
+            |_, _| {},
         )
         .unwrap()
     };

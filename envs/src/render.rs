@@ -240,7 +240,7 @@ pub enum Shape {
 }
 
 /// One geom of a snapshot's scene, in the world frame.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SceneGeom {
     pub name: String,
     pub shape: Shape,
