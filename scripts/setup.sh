@@ -1,11 +1,33 @@
 #!/usr/bin/env bash
 # Set-up for a fresh clone: fetches libmujoco 3.17.0 (the version mujoco-rs 7 asserts) from the
-# PyPI wheel into .mujoco/lib, with the libmujoco.so link the linker needs. Idempotent: does
-# nothing when the library is already there. .cargo/config.toml points cargo at this folder.
+# PyPI wheel into .mujoco/lib, with the libmujoco.so link the linker needs, and installs EGL on
+# Mesa's software rasterizer for videos (`--video`) where it can (root and apt). Idempotent: does
+# nothing when both are there. .cargo/config.toml points cargo at the MuJoCo folder.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 version=3.17.0
 lib=$root/.mujoco/lib
+
+# EGL for MuJoCo's offscreen renderer. Only `--video` needs it (loaded at run time), so a machine
+# without it still builds and runs everything else; say which packages are missing.
+egl_packages="libegl1 libegl-mesa0 libgl1-mesa-dri"
+if command -v dpkg-query >/dev/null 2>&1; then
+  missing=""
+  for p in $egl_packages; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
+  done
+  if [ -n "$missing" ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+      echo "setup: installing$missing (EGL on Mesa, for --video)" >&2
+      apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null
+    else
+      echo "setup: warning: videos (--video) need$missing; install them as root (apt-get install$missing)" >&2
+    fi
+  fi
+elif ! ldconfig -p 2>/dev/null | grep -q libEGL.so.1; then
+  echo "setup: warning: videos (--video) need EGL with Mesa (Debian: $egl_packages)" >&2
+fi
+
 if [ -f "$lib/libmujoco.so.$version" ] && [ -L "$lib/libmujoco.so" ]; then
   exit 0
 fi

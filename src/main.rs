@@ -214,6 +214,24 @@ enum Bench {
         #[command(flatten)]
         run: Run,
     },
+    /// Frames per second of MuJoCo's offscreen renderer, and of the whole video path (render,
+    /// overlay, H.264), at each size.
+    Render {
+        #[arg(long, default_value = "cheetah", value_parser = parse_env)]
+        env: EnvKind,
+        /// Frames per size.
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+        /// Comma-separated WIDTHxHEIGHT.
+        #[arg(long, default_value = "320x240,640x480", value_delimiter = ',', value_parser = parse_size)]
+        sizes: Vec<(usize, usize)>,
+        /// With shadows.
+        #[arg(long)]
+        shadows: bool,
+        /// Print one JSON line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Env steps per second against a bare mj_step loop on the same model and trajectory.
     Env {
         #[arg(long, default_value = "cheetah", value_parser = parse_env)]
@@ -239,6 +257,9 @@ struct VideoArgs {
     /// whole model) or the name of a camera in the MJCF.
     #[arg(long, default_value = "auto")]
     camera: Camera,
+    /// Draw shadows (about ten times the rendering time on a software rasterizer).
+    #[arg(long)]
+    shadows: bool,
 }
 
 impl VideoArgs {
@@ -247,6 +268,7 @@ impl VideoArgs {
             width: self.video_size.0,
             height: self.video_size.1,
             camera: self.camera.clone(),
+            shadows: self.shadows,
         })
     }
 }
@@ -425,6 +447,28 @@ fn main() -> Result<()> {
                 }
                 other => anyhow::bail!("unknown model '{other}' (one of: mlp, lstm)"),
             }
+        }
+        Command::Bench(Bench::Render {
+            env,
+            frames,
+            sizes,
+            shadows,
+            json,
+        }) => {
+            let mut e = envs::Env::new(env)?;
+            let mut value =
+                serde_json::json!({"bench": "render", "env": env.name(), "frames": frames, "shadows": shadows});
+            for (width, height) in sizes {
+                let options = RenderOptions {
+                    width,
+                    height,
+                    camera: Camera::Auto,
+                    shadows,
+                };
+                let (render, video) = video::bench(&mut e, &options, frames)?;
+                value[format!("{width}x{height}")] = serde_json::json!({"render_fps": render, "video_fps": video});
+            }
+            report(json, value);
         }
         Command::Bench(Bench::Env { env, steps, run }) => {
             let mut w = EnvWorkload::new(env, steps)?;

@@ -381,7 +381,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
             .iter()
             .zip(&runs)
             .map(|(rule, (rollout, recording))| video::Pane {
-                label: (rules.len() > 1).then(|| rule_name(rule.kind).to_uppercase()),
+                label: (rules.len() > 1).then(|| rule_label(rule.kind).to_string()),
                 recording,
                 rollout,
             })
@@ -408,6 +408,16 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
         });
     }
     Ok(outcomes)
+}
+
+/// A rule as a video pane names it.
+fn rule_label(kind: RuleKind) -> &'static str {
+    match kind {
+        RuleKind::Mb => "MB (no adaptation)",
+        RuleKind::De => "MB+DE",
+        RuleKind::Gbac => "GBAC",
+        RuleKind::Rbac => "RBAC",
+    }
 }
 
 /// A rule's name on the command line (`mb`, `de`, `gbac`, `rbac`).

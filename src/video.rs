@@ -256,3 +256,38 @@ pub fn write(path: &Path, panes: &[Pane], renderers: &mut [Renderer], dt: f64, s
     video.finish()?;
     Ok(jpegs)
 }
+
+/// Frames per second at `options`' size over `frames` snapshots of a rollout of `env` with a
+/// fixed gait: MuJoCo's renderer alone, and the whole video path (render, overlay, H.264).
+pub fn bench(env: &mut Env, options: &RenderOptions, frames: usize) -> Result<(f64, f64)> {
+    env.reset(0)?;
+    let gait: Vec<f64> = (0..env.act_dim())
+        .map(|i| if i % 2 == 0 { 0.7 } else { -0.5 })
+        .collect();
+    let mut snapshots = vec![];
+    for _ in 0..frames.max(1) {
+        env.step(&gait)?;
+        snapshots.push(Snapshot::of(env));
+    }
+    let mut renderer = Renderer::new(env, options)?;
+    renderer.render(&snapshots[0])?;
+    let clock = std::time::Instant::now();
+    for s in &snapshots {
+        std::hint::black_box(renderer.render(s)?);
+    }
+    let render_fps = snapshots.len() as f64 / clock.elapsed().as_secs_f64();
+    let (w, h) = (options.width, options.height);
+    let path = std::env::temp_dir().join(format!("limber-bench-{}.mp4", std::process::id()));
+    let mut video = Mp4Video::create(&path, w, h, env.dt())?;
+    let lines = [("step 0  return 0.0".to_string(), WHITE)];
+    let clock = std::time::Instant::now();
+    for s in &snapshots {
+        let mut rgb = renderer.render(s)?.to_vec();
+        draw_overlay(&mut rgb, w, h, &lines)?;
+        video.push(&rgb)?;
+    }
+    video.finish()?;
+    let video_fps = snapshots.len() as f64 / clock.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&path);
+    Ok((render_fps, video_fps))
+}

@@ -398,6 +398,16 @@ impl Sim {
         global.offheight = global.offheight.max(height as i32);
     }
 
+    /// Turns off reflections and, with `shadows` false, shadows: the two extra render passes that
+    /// cost most on a software rasterizer. Visual settings only.
+    pub(crate) fn cheap_visuals(&mut self, shadows: bool) {
+        let m = self.model_mut();
+        m.mat_reflectance_mut().iter_mut().for_each(|r| *r = 0.0);
+        if !shadows {
+            m.light_castshadow_mut().iter_mut().for_each(|c| *c = false);
+        }
+    }
+
     /// A shared, read-only copy of the current (perturbed) model, for parallel rollouts.
     pub fn shared_model(&self) -> Arc<MjModel> {
         Arc::new(self.model().clone())

@@ -56,6 +56,9 @@ pub struct RenderOptions {
     pub width: usize,
     pub height: usize,
     pub camera: Camera,
+    /// Shadows cost about ten times the frame on Mesa's software rasterizer (README, "Videos");
+    /// reflections are always off for the same reason.
+    pub shadows: bool,
 }
 
 impl Default for RenderOptions {
@@ -64,6 +67,7 @@ impl Default for RenderOptions {
             width: 320,
             height: 240,
             camera: Camera::Auto,
+            shadows: false,
         }
     }
 }
@@ -130,6 +134,7 @@ impl Renderer {
         let mut replay = Replay { env: env.clone() };
         let sim = replay.env.sim_mut();
         sim.ensure_offscreen(options.width, options.height);
+        sim.cheap_visuals(options.shadows);
         let camera = match &options.camera {
             Camera::Auto if kind == EnvKind::Arm => {
                 // From the front right and above: the reach, the object and the target in view.

@@ -12,6 +12,7 @@ fn options(camera: Camera) -> RenderOptions {
         width: W,
         height: H,
         camera,
+        shadows: false,
     }
 }
 
@@ -86,6 +87,7 @@ fn the_disabled_joint_is_red_in_the_frame() {
         width: 320,
         height: 240,
         camera: Camera::Auto,
+        shadows: false,
     };
     let mut r = Renderer::new(&env, &big).unwrap();
     let plain = red(r.render(&Snapshot::of(&env)).unwrap());
@@ -107,6 +109,7 @@ fn the_arm_force_is_drawn_as_an_arrow() {
         width: 320,
         height: 240,
         camera: Camera::Auto,
+        shadows: false,
     };
     let mut r = Renderer::new(&env, &big).unwrap();
     let none = r.render(&Snapshot::of(&env)).unwrap().to_vec();
