@@ -131,9 +131,13 @@ enum Command {
         /// config's mpc.planner.
         #[arg(long)]
         planner: Option<PlannerKind>,
-        /// Test task letters, e.g. abc (default: all, a–m).
-        #[arg(long, default_value = "abcdefghijklm")]
-        tasks: String,
+        /// Test task letters, e.g. abc (default: all, a–m, unless task files are given).
+        #[arg(long)]
+        tasks: Option<String>,
+        /// Tasks of your own (TOML, as for `rollout --task-file`), each a row named by its file;
+        /// repeat the flag for several.
+        #[arg(long)]
+        task_file: Vec<PathBuf>,
         /// Comma-separated: mb, mb-de, gbac, rbac, mb-oracle, true-model.
         #[arg(
             long,
@@ -580,12 +584,27 @@ fn main() -> Result<()> {
             config,
             planner,
             tasks,
+            task_file,
             methods,
             seeds,
             seed,
             out,
             json,
         } => {
+            let letters = tasks.unwrap_or_else(|| {
+                if task_file.is_empty() {
+                    "abcdefghijklm".into()
+                } else {
+                    String::new()
+                }
+            });
+            let mut tasks = letters
+                .chars()
+                .map(adapt::eval::EvalTask::builtin)
+                .collect::<Result<Vec<_>, _>>()?;
+            for f in &task_file {
+                tasks.push(adapt::eval::EvalTask::from_file(f)?);
+            }
             let methods = methods
                 .iter()
                 .map(|m| m.parse::<adapt::eval::Method>())
@@ -602,7 +621,7 @@ fn main() -> Result<()> {
                 &adapt::eval::EvalSpec {
                     config,
                     source,
-                    tasks: tasks.chars().collect(),
+                    tasks,
                     methods,
                     seeds,
                     dir: out,

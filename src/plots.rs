@@ -170,6 +170,9 @@ pub fn write_error_plots(dir: &Path, rows: &[ErrorRow], events: &[Event]) -> Res
     Ok(written)
 }
 
+/// A task's (normalized mean, interval half-width) for a method, if that cell ran.
+type CellValue<'a> = dyn Fn(&str, adapt::eval::Method) -> Option<(f64, f64)> + 'a;
+
 /// Grouped bars: normalized return per task (x) and learned method (colour), with 95% intervals
 /// as error bars; MPC with the true model as a black marker per task (clipped at the top with its
 /// value written beside it, so it does not flatten every other bar). Each task's label sits under
@@ -177,9 +180,9 @@ pub fn write_error_plots(dir: &Path, rows: &[ErrorRow], events: &[Event]) -> Res
 fn eval_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
-    tasks: &[char],
+    tasks: &[&str],
     methods: &[adapt::eval::Method],
-    value: &dyn Fn(char, adapt::eval::Method) -> Option<(f64, f64)>,
+    value: &CellValue,
 ) -> Result<()> {
     use adapt::eval::Method;
     let palette = [
@@ -265,9 +268,10 @@ fn eval_chart<DB: DrawingBackend>(
     }
     for (i, t) in tasks.iter().enumerate() {
         let (px, py) = chart.backend_coord(&(i as f64 + 0.5, 0.0));
+        let label = adapt::eval::label(t);
         area.draw(&Text::new(
-            format!("({t})"),
-            (px - 10, py + 8),
+            label.clone(),
+            (px - 4 * label.chars().count() as i32, py + 8),
             ("sans-serif", 16).into_font(),
         ))
         .map_err(err)?;
@@ -275,8 +279,9 @@ fn eval_chart<DB: DrawingBackend>(
     legend(&mut chart)
 }
 
-/// One bar chart per figure group (novel static, changing, extrapolation) of the normalized
-/// returns: `eval_<group>.{png,svg}` in `dir`; groups without cells are skipped.
+/// One bar chart per figure group (novel static, changing, extrapolation, and the user's own
+/// tasks) of the normalized returns: `eval_<group>.{png,svg}` in `dir`; groups without cells are
+/// skipped.
 pub fn write_eval_charts(
     dir: &Path,
     cells: &[adapt::eval::Cell],
@@ -289,17 +294,22 @@ pub fn write_eval_charts(
         return Ok(written);
     }
     for (group, name) in [
-        (Group::NovelStatic, "novel_static"),
-        (Group::Changing, "changing"),
-        (Group::Extrapolation, "extrapolation"),
+        (Some(Group::NovelStatic), "novel_static"),
+        (Some(Group::Changing), "changing"),
+        (Some(Group::Extrapolation), "extrapolation"),
+        (None, "your_tasks"),
     ] {
-        let mut tasks: Vec<char> = cells.iter().filter(|c| c.group == group).map(|c| c.task).collect();
+        let mut tasks: Vec<&str> = cells
+            .iter()
+            .filter(|c| c.group == group)
+            .map(|c| c.task.as_str())
+            .collect();
         tasks.dedup();
         if tasks.is_empty() {
             continue;
         }
         // Normalized mean and interval: the same affine map as the mean (oracle = 1, worst = 0).
-        let value = |t: char, m: adapt::eval::Method| {
+        let value = |t: &str, m: adapt::eval::Method| {
             let row: Vec<&adapt::eval::Cell> = cells.iter().filter(|c| c.task == t).collect();
             let c = row.iter().find(|c| c.method == m)?;
             let n = c.normalized?;

@@ -493,10 +493,19 @@ pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
     bar.finish_and_clear();
     let table = adapt::eval::markdown(&cells, &spec.methods);
     let errors = adapt::eval::error_markdown(&cells, &spec.methods);
-    let tasks: String = spec.tasks.iter().collect();
+    let letters: String = spec
+        .tasks
+        .iter()
+        .filter(|t| t.file.is_none())
+        .map(|t| t.id.as_str())
+        .collect();
+    let mut tasks = format!("--tasks {letters}");
+    for f in spec.tasks.iter().filter_map(|t| t.file.as_ref()) {
+        tasks += &format!(" --task-file {}", f.display());
+    }
     let methods: Vec<&str> = spec.methods.iter().map(|m| m.name()).collect();
     let md = format!(
-        "# Evaluation\n\nCommand: `limber eval --tasks {tasks} --methods {} --seeds {} --seed {}` with {} ({:.0} s). Each cell: mean return over seeds ± the half-width of its 95% interval (normalized: MB oracle = 1, worst method = 0).\n\n{table}\nMedian {}-step model error over the seeds, pre-update → post-update (✗: not lower after adapting):\n\n{errors}",
+        "# Evaluation\n\nCommand: `limber eval {tasks} --methods {} --seeds {} --seed {}` with {} ({:.0} s). Each cell: mean return over seeds ± the half-width of its 95% interval (normalized: MB oracle = 1, worst method = 0).\n\n{table}\nMedian {}-step model error over the seeds, pre-update → post-update (✗: not lower after adapting):\n\n{errors}",
         methods.join(","),
         spec.seeds,
         spec.config.seed,

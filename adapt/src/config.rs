@@ -84,6 +84,25 @@ pub struct RuleConfig {
     pub learn_step_sizes: bool,
 }
 
+/// The task an MB oracle trains on: a test task's letter (`task = "a"`), or a task of the user's
+/// written inline as in a task file (`[train.task]` with env, schedule and optional MJCF path).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum TrainTask {
+    Builtin(char),
+    Custom(Box<envs::Task>),
+}
+
+impl TrainTask {
+    /// The task with its schedule, built-in or not.
+    pub fn task(&self) -> Option<envs::Task> {
+        match self {
+            TrainTask::Builtin(id) => envs::Task::builtin(*id),
+            TrainTask::Custom(t) => Some((**t).clone()),
+        }
+    }
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
@@ -105,9 +124,9 @@ pub struct TrainConfig {
     /// the best epoch's parameters (0: always run `epochs`).
     #[serde(default)]
     pub patience: usize,
-    /// Train on this test task instead of the env's training distribution (the MB oracle).
+    /// Train on this task instead of the env's training distribution (the MB oracle).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub task: Option<char>,
+    pub task: Option<TrainTask>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -335,16 +354,22 @@ impl Config {
         {
             return bad("model.lstm must list equal positive widths (one per layer)");
         }
-        if let Some(id) = t.task {
-            match envs::suite::test_task(id) {
-                Some(task) if task.env == self.env => {}
+        if let Some(task) = &t.task {
+            match task.task() {
+                Some(task) if task.env == self.env => {
+                    if let Err(e) = envs::task::check_schedule(task.env, &task.schedule) {
+                        return bad(&format!("train.task: {e}"));
+                    }
+                }
                 Some(task) => {
                     return bad(&format!(
-                        "train.task ({id}) is a {} task, the config trains {}",
-                        task.env, self.env
+                        "train.task is a {} task ({}), the config trains {}",
+                        task.env,
+                        task.describe(),
+                        self.env
                     ))
                 }
-                None => return bad(&format!("train.task: no test task ({id})")),
+                None => return bad(&format!("train.task: no test task ({task:?})")),
             }
         }
         let (test_candidates, test_horizon) = self.test_budget();

@@ -4,11 +4,11 @@
 //! thesis does: MB oracle = 1, the worst method = 0.
 
 use crate::closed_loop::{median, run, run_true_model, LoopConfig};
-use crate::config::{Config, ConfigError, RuleKind};
+use crate::config::{Config, ConfigError, RuleKind, TrainTask};
 use crate::learner::Learner;
 use crate::train::{train, TrainError};
-use envs::suite::{self, Group, TestTask};
-use envs::{Env, EnvError};
+use envs::suite::{self, Group};
+use envs::{EnvError, Task, TaskError};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -67,16 +67,83 @@ pub enum EvalError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Config(#[from] ConfigError),
+    #[error(transparent)]
+    Task(#[from] TaskError),
     #[error("eval: {0}")]
     Spec(String),
+}
+
+/// A row of the comparison: a thesis test task (id = its letter) or a user's task file (id = the
+/// file's name without `.toml`; its MB oracle trains on the task written inline in its config).
+#[derive(Clone, Debug)]
+pub struct EvalTask {
+    pub id: String,
+    pub task: Task,
+    /// The thesis' figure group; `None` for a user's task.
+    pub group: Option<Group>,
+    /// The task file a user's task was read from.
+    pub file: Option<PathBuf>,
+}
+
+impl EvalTask {
+    pub fn builtin(id: char) -> Result<Self, EvalError> {
+        let (task, group) = Task::builtin(id)
+            .zip(suite::test_task(id).map(|t| t.group))
+            .ok_or_else(|| EvalError::Spec(format!("no test task ({id}); `limber tasks` lists them")))?;
+        Ok(Self {
+            id: id.to_string(),
+            task,
+            group: Some(group),
+            file: None,
+        })
+    }
+
+    pub fn from_file(path: &Path) -> Result<Self, EvalError> {
+        let id = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+        if id.chars().count() <= 1 || id.contains(['/', '\\']) {
+            return Err(EvalError::Spec(format!(
+                "task file {}: its name (without .toml) names the row and must be longer than one letter",
+                path.display()
+            )));
+        }
+        Ok(Self {
+            id,
+            task: Task::load(path)?,
+            group: None,
+            file: Some(path.to_path_buf()),
+        })
+    }
+
+    /// "(a)" for a thesis task, the file's name for a user's.
+    pub fn label(&self) -> String {
+        label(&self.id)
+    }
+
+    /// What the MB oracle trains on; a thesis task by its letter, so cached models keep matching.
+    fn train_task(&self) -> TrainTask {
+        match (self.group, self.id.chars().next()) {
+            (Some(_), Some(letter)) => TrainTask::Builtin(letter),
+            _ => TrainTask::Custom(Box::new(self.task.clone())),
+        }
+    }
+}
+
+/// A task id as tables show it: "(a)" for a thesis task's letter, a user's task by its name.
+pub fn label(id: &str) -> String {
+    if id.chars().count() == 1 {
+        format!("({id})")
+    } else {
+        id.to_string()
+    }
 }
 
 /// One (task, method) cell of the table.
 #[derive(Clone, Debug, Serialize)]
 pub struct Cell {
-    pub task: char,
+    pub task: String,
     pub env: String,
-    pub group: Group,
+    /// The thesis' figure group (`None`: a user's task).
+    pub group: Option<Group>,
     pub method: Method,
     pub returns: Vec<f64>,
     pub mean: f64,
@@ -94,7 +161,7 @@ pub struct EvalSpec {
     pub config: Config,
     /// Where the config came from (a preset's name or a file), for the report.
     pub source: String,
-    pub tasks: Vec<char>,
+    pub tasks: Vec<EvalTask>,
     pub methods: Vec<Method>,
     pub seeds: usize,
     /// Where trained models are cached (`models/…`).
@@ -169,24 +236,22 @@ fn rule_of(method: Method) -> RuleKind {
 
 /// Runs the comparison; `progress(message)` is called as models are trained and cells finish.
 pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<Cell>, EvalError> {
-    let tasks: Vec<TestTask> = spec
-        .tasks
-        .iter()
-        .map(|&id| {
-            suite::test_task(id)
-                .ok_or_else(|| EvalError::Spec(format!("no test task ({id}); `limber tasks` lists them")))
-        })
-        .collect::<Result<_, _>>()?;
-    if spec.methods.is_empty() || spec.seeds == 0 {
-        return Err(EvalError::Spec("no methods or no seeds".into()));
+    let tasks = &spec.tasks;
+    if spec.methods.is_empty() || spec.seeds == 0 || tasks.is_empty() {
+        return Err(EvalError::Spec("no tasks, no methods or no seeds".into()));
+    }
+    for (i, t) in tasks.iter().enumerate() {
+        if tasks[..i].iter().any(|u| u.id == t.id) {
+            return Err(EvalError::Spec(format!("task {} is listed twice", t.label())));
+        }
     }
     // The config of each task's env (its `per_env` settings merged in).
     let configs: Vec<Config> = tasks
         .iter()
-        .map(|t| spec.config.for_env(t.env, "eval config"))
+        .map(|t| spec.config.for_env(t.task.env, "eval config"))
         .collect::<Result<_, _>>()?;
     // Models, trained in order (training itself is parallel inside).
-    let mut models: Vec<((char, Method), Learner)> = vec![];
+    let mut models: Vec<((String, Method), Learner)> = vec![];
     for (task, task_cfg) in tasks.iter().zip(&configs) {
         for &method in &spec.methods {
             if method == Method::TrueModel {
@@ -197,21 +262,21 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
             cfg.set("rule.kind", kind.as_str().unwrap_or_default(), "eval")?;
             let name = match method {
                 Method::MbOracle => {
-                    cfg.train.task = Some(task.id);
+                    cfg.train.task = Some(task.train_task());
                     format!("oracle-{}", task.id)
                 }
                 _ => format!(
                     "{}-{}",
-                    task.env,
+                    task.task.env,
                     serde_json::to_value(cfg.rule.kind).unwrap().as_str().unwrap_or("")
                 ),
             };
             progress(&format!("model {name}"));
             let learner = model(&cfg, &spec.dir.join("models").join(name))?;
-            models.push(((task.id, method), learner));
+            models.push(((task.id.clone(), method), learner));
         }
     }
-    let find = |id: char, m: Method| models.iter().find(|((t, mm), _)| *t == id && *mm == m).map(|(_, l)| l);
+    let find = |id: &str, m: Method| models.iter().find(|((t, mm), _)| t == id && *mm == m).map(|(_, l)| l);
     // Every rollout, in parallel.
     let jobs: Vec<(usize, Method, u64)> = (0..tasks.len())
         .flat_map(|t| {
@@ -225,22 +290,24 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
         .map(|&(t, method, seed)| -> Result<Outcome, EvalError> {
             let task = &tasks[t];
             let seed = spec.config.seed * 1000 + seed;
-            let loop_cfg = LoopConfig::test(&configs[t], task.horizon, seed);
+            let loop_cfg = LoopConfig::test(&configs[t], task.task.steps(), seed);
             // A finished rollout is kept, so a killed eval (or one run in parts) redoes nothing.
             let cache = spec
                 .dir
                 .join("rollouts")
                 .join(format!("{}-{}-{seed}.json", task.id, method.name()));
             // MPC on the true model depends on the planner settings alone, not on any training.
-            let key = match method {
-                Method::TrueModel => format!("{:?} {:?}", task.schedule, loop_cfg),
+            let mut key = match method {
+                Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
                 _ => format!("{}\n{:?}", configs[t].to_toml(), loop_cfg),
             };
+            if let Some(mjcf) = &task.task.mjcf {
+                key += &format!("\nmjcf {}", mjcf.display());
+            }
             if let Some(o) = Outcome::cached(&cache, &key) {
                 return Ok(o);
             }
-            let mut env = Env::new(task.env)?;
-            env.set_schedule(task.schedule.clone());
+            let mut env = task.task.env()?;
             let o = if method == Method::TrueModel {
                 Outcome {
                     ret: run_true_model(&mut env, &loop_cfg)?,
@@ -248,7 +315,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                     post: None,
                 }
             } else {
-                let learner = find(task.id, method).expect("trained above");
+                let learner = find(&task.id, method).expect("trained above");
                 let mut rule = learner.rule.clone();
                 rule.kind = if method == Method::MbDe {
                     RuleKind::De
@@ -264,8 +331,8 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
             };
             o.store(&cache, &key)?;
             progress(&format!(
-                "({}) {} seed {seed}: return {:.1}",
-                task.id,
+                "{} {} seed {seed}: return {:.1}",
+                task.label(),
                 method.name(),
                 o.ret
             ));
@@ -283,8 +350,8 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 .collect();
             let rs: Vec<f64> = os.iter().map(|o| o.ret).collect();
             cells.push(Cell {
-                task: task.id,
-                env: task.env.to_string(),
+                task: task.id.clone(),
+                env: task.task.env.to_string(),
                 group: task.group,
                 method,
                 mean: rs.iter().sum::<f64>() / rs.len() as f64,
@@ -327,10 +394,10 @@ pub fn error_markdown(cells: &[Cell], methods: &[Method]) -> String {
     s += "\n|---|";
     s += &"---|".repeat(adapting.len());
     s += "\n";
-    let mut tasks: Vec<char> = cells.iter().map(|c| c.task).collect();
+    let mut tasks: Vec<&str> = cells.iter().map(|c| c.task.as_str()).collect();
     tasks.dedup();
     for t in tasks {
-        s += &format!("| ({t}) |");
+        s += &format!("| {} |", label(t));
         for m in &adapting {
             match cells.iter().find(|c| c.task == t && c.method == *m) {
                 Some(Cell {
@@ -358,15 +425,16 @@ pub fn markdown(cells: &[Cell], methods: &[Method]) -> String {
     s += "\n|---|---|---|";
     s += &"---|".repeat(methods.len());
     s += "\n";
-    let mut tasks: Vec<char> = cells.iter().map(|c| c.task).collect();
+    let mut tasks: Vec<&str> = cells.iter().map(|c| c.task.as_str()).collect();
     tasks.dedup();
     for t in tasks {
         let row: Vec<&Cell> = cells.iter().filter(|c| c.task == t).collect();
         let group = serde_json::to_value(row[0].group).unwrap();
         s += &format!(
-            "| ({t}) | {} | {} |",
+            "| {} | {} | {} |",
+            label(t),
             row[0].env,
-            group.as_str().unwrap_or("").replace('_', " ")
+            group.as_str().unwrap_or("your task").replace('_', " ")
         );
         for m in methods {
             match row.iter().find(|c| c.method == *m) {

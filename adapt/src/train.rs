@@ -154,7 +154,12 @@ pub fn train(
         path: dir.to_path_buf(),
         source,
     })?;
-    let mut env = Env::new(cfg.env)?;
+    // An oracle trains on its task's env (a user's MJCF too), everyone else on the built-in one.
+    let task = cfg.train.task.as_ref().and_then(|t| t.task());
+    let mut env = match &task {
+        Some(t) => t.env()?,
+        None => Env::new(cfg.env)?,
+    };
     let arch = architecture(cfg, &env)?;
     let ck_path: PathBuf = dir.join(CHECKPOINT);
     let (mut learner, mut data, mut history, start) = if resume && ck_path.exists() {
@@ -179,8 +184,8 @@ pub fn train(
         let mut returns = 0.0;
         for r in 0..n {
             let seed = cfg.seed * 1_000_000 + (it * 1000 + r) as u64;
-            env.set_schedule(match t.task.and_then(suite::test_task) {
-                Some(task) => task.schedule,
+            env.set_schedule(match &task {
+                Some(task) => task.schedule.clone(),
                 None => Schedule::Sampled(suite::training(cfg.env)),
             });
             let path = if it == 0 {

@@ -1,7 +1,7 @@
 //! `limber eval`'s table: reproducible for a seed, normalized as the thesis does.
 
 use adapt::config::Config;
-use adapt::eval::{evaluate, EvalSpec, Method};
+use adapt::eval::{evaluate, markdown, EvalSpec, EvalTask, Method};
 
 #[test]
 fn the_eval_table_is_reproducible_and_normalized() {
@@ -15,7 +15,7 @@ fn the_eval_table_is_reproducible_and_normalized() {
     let spec = EvalSpec {
         config,
         source: "small.toml".into(),
-        tasks: vec!['k'],
+        tasks: vec![EvalTask::builtin('k').unwrap()],
         methods: vec![Method::Mb, Method::Gbac, Method::MbOracle, Method::TrueModel],
         seeds: 2,
         dir: dir.clone(),
@@ -67,4 +67,43 @@ fn the_eval_table_is_reproducible_and_normalized() {
         .fold(f64::INFINITY, f64::min);
     assert_eq!(lowest, 0.0);
     assert!(first.iter().all(|c| c.returns.iter().all(|r| r.is_finite())));
+}
+
+#[test]
+fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
+    let dir = std::env::temp_dir().join(format!("limber-eval-file-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("heavy_box.toml");
+    std::fs::write(
+        &file,
+        "env = \"arm\"\nsteps = 40\n[schedule]\nschedule = \"fixed\"\nkind = \"object_force\"\ng = 1.5\n",
+    )
+    .unwrap();
+    let mut config = Config::from_toml(include_str!("small.toml"), "small.toml").unwrap();
+    config.set("train.iterations", 2i64, "test").unwrap();
+    config.set("mpc.candidates", 50i64, "test").unwrap();
+    config.set("mpc.horizon", 3i64, "test").unwrap();
+    let spec = EvalSpec {
+        config,
+        source: "small.toml".into(),
+        tasks: vec![EvalTask::from_file(&file).unwrap()],
+        methods: vec![Method::Mb, Method::MbOracle, Method::TrueModel],
+        seeds: 1,
+        dir: dir.join("out"),
+    };
+    let cells = evaluate(&spec, &|_| {}).unwrap();
+    assert!(cells.iter().all(|c| c.task == "heavy_box" && c.group.is_none()));
+    assert!(cells.iter().all(|c| c.returns[0].is_finite()));
+    assert!(markdown(&cells, &spec.methods).contains("| heavy_box | arm | your task |"));
+    // The oracle trained on the file's task, written inline in its config.
+    let stored = std::fs::read_to_string(dir.join("out/models/oracle-heavy_box/config.toml")).unwrap();
+    let oracle = Config::from_toml(&stored, "stored").unwrap();
+    let task = oracle.train.task.and_then(|t| t.task()).expect("an inline task");
+    assert_eq!(task.schedule, envs::Task::load(&file).unwrap().schedule);
+    // A one-letter name would read as a thesis task.
+    let a = dir.join("a.toml");
+    std::fs::copy(&file, &a).unwrap();
+    let e = EvalTask::from_file(&a).err().unwrap().to_string();
+    assert!(e.contains("longer than one letter"), "{e}");
 }

@@ -1,6 +1,7 @@
-//! The only module that talks to MuJoCo (through `mujoco-rs`, linked against the library that
-//! `scripts/setup.sh` unpacks from the PyPI wheel). Everything above it sees names, indices and
-//! `f64` slices, so a renderer or another simulator binding plugs in here alone.
+//! The only module that talks to MuJoCo's physics (through `mujoco-rs`, linked against the library
+//! that `scripts/setup.sh` unpacks from the PyPI wheel); `render` beside it talks to its renderer.
+//! Everything above them sees names, indices and `f64` slices, so another simulator binding plugs
+//! in here alone.
 
 use mujoco_rs::mujoco_c::{_mjtObjBase as ObjBase, mjtIntegrator, mjtJoint, mjtState, mjtWarning};
 use mujoco_rs::prelude::*;

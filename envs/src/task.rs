@@ -16,21 +16,21 @@
 
 use crate::env::{EnvKind, CHEETAH_ACTUATORS};
 use crate::perturb::{Distribution, Perturbation, Schedule, PIER_BLOCKS, TERRAIN_COLUMNS};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// A task: a built-in test task or one read from a file.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Task {
     pub env: EnvKind,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub description: Option<String>,
     /// Steps of a rollout (default: the env's thesis T).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub steps: Option<usize>,
     /// The user's MJCF, relative to the task file.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mjcf: Option<PathBuf>,
     pub schedule: Schedule,
 }
