@@ -77,7 +77,7 @@ enum Command {
         compare: Vec<RuleKind>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        #[arg(long)]
+        #[arg(long, value_parser = at_least_one)]
         steps: Option<usize>,
         /// Plan in f32 or bf16 (AMX), instead of the checkpoint's mpc.precision.
         #[arg(long)]
@@ -86,10 +86,10 @@ enum Command {
         #[arg(long)]
         planner: Option<PlannerKind>,
         /// Candidate sequences per plan, instead of the checkpoint's test budget (eval.candidates).
-        #[arg(long)]
+        #[arg(long, value_parser = at_least_one)]
         candidates: Option<usize>,
         /// Planning horizon, instead of the checkpoint's test budget (eval.horizon).
-        #[arg(long)]
+        #[arg(long, value_parser = at_least_one)]
         horizon: Option<usize>,
         #[arg(long, default_value = "runs/rollout")]
         out: PathBuf,
@@ -145,7 +145,7 @@ enum Command {
             value_delimiter = ','
         )]
         methods: Vec<String>,
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 3)]
         seeds: usize,
         #[arg(long)]
         seed: Option<u64>,
@@ -168,7 +168,7 @@ enum Command {
 enum Bench {
     /// The tape-free batched MLP forward on all cores.
     Model {
-        #[arg(long, default_value_t = 2500)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 2500)]
         rows: usize,
         #[command(flatten)]
         net: Net,
@@ -177,13 +177,13 @@ enum Bench {
     },
     /// One GBAC meta-gradient over a meta-batch of tasks.
     MetaGrad {
-        #[arg(long, default_value_t = 32)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 32)]
         tasks: usize,
         /// Past transitions per task (adaptation).
-        #[arg(long, default_value_t = 32)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 32)]
         m: usize,
         /// Future transitions per task (post-update loss).
-        #[arg(long, default_value_t = 32)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 32)]
         k: usize,
         /// 2: exact MAML; 1: first order.
         #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
@@ -199,16 +199,16 @@ enum Bench {
         #[arg(long, default_value = "rs")]
         planner: String,
         /// Candidate sequences per plan (the budget).
-        #[arg(long, default_value_t = 2500)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 2500)]
         candidates: usize,
-        #[arg(long, default_value_t = 15)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 15)]
         horizon: usize,
         /// mlp (hidden layers from --hidden) or lstm (--lstm-hidden × --lstm-layers).
         #[arg(long, default_value = "mlp")]
         model: String,
-        #[arg(long, default_value_t = 256)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 256)]
         lstm_hidden: usize,
-        #[arg(long, default_value_t = 2)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 2)]
         lstm_layers: usize,
         /// Arithmetic of the model: f32, or bf16 on AMX tiles (products summed in f32).
         #[arg(long, default_value = "f32")]
@@ -224,7 +224,7 @@ enum Bench {
         #[arg(long, default_value = "cheetah", value_parser = parse_env)]
         env: EnvKind,
         /// Frames per size.
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 200)]
         frames: usize,
         /// Comma-separated WIDTHxHEIGHT.
         #[arg(long, default_value = "320x240,640x480", value_delimiter = ',', value_parser = parse_size)]
@@ -241,7 +241,7 @@ enum Bench {
         #[arg(long, default_value = "cheetah", value_parser = parse_env)]
         env: EnvKind,
         /// Steps per timed run.
-        #[arg(long, default_value_t = 2000)]
+        #[arg(long, value_parser = at_least_one, default_value_t = 2000)]
         steps: usize,
         #[command(flatten)]
         run: Run,
@@ -274,6 +274,15 @@ impl VideoArgs {
             camera: self.camera.clone(),
             shadows: self.shadows,
         })
+    }
+}
+
+/// A count that must be 1 or more (steps, candidates, seeds, …); clap names the argument.
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("it must be 1 or more".into()),
+        Ok(n) => Ok(n),
+        Err(_) => Err("expected a whole number of 1 or more".into()),
     }
 }
 
@@ -337,17 +346,17 @@ fn print_rollout(o: &run::RolloutOutcome, json: bool, labelled: bool) {
 #[derive(Args)]
 struct Net {
     /// Hidden layer widths, comma-separated.
-    #[arg(long, default_value = "512,512,512", value_delimiter = ',')]
+    #[arg(long, value_parser = at_least_one, default_value = "512,512,512", value_delimiter = ',')]
     hidden: Vec<usize>,
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, value_parser = at_least_one, default_value_t = 20)]
     obs: usize,
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, value_parser = at_least_one, default_value_t = 6)]
     act: usize,
 }
 
 #[derive(Args)]
 struct Run {
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, value_parser = at_least_one, default_value_t = 20)]
     repeats: usize,
     /// Print one JSON line.
     #[arg(long)]

@@ -246,9 +246,6 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
     let (candidates, horizon) = cfg.test_budget();
     cfg.eval.candidates = Some(spec.budget.0.unwrap_or(candidates));
     cfg.eval.horizon = Some(spec.budget.1.unwrap_or(horizon));
-    if cfg.eval.candidates == Some(0) || cfg.eval.horizon == Some(0) {
-        bail!("--candidates and --horizon must be positive");
-    }
     let loop_cfg = LoopConfig::test(&cfg, steps, spec.seed);
     Ok(Setup {
         checkpoint: spec.checkpoint.clone(),

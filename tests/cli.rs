@@ -261,3 +261,25 @@ fn demo_plans_in_bf16_where_the_cpu_has_amx() {
     let (ok, _, err) = limber(&["demo", "--out", out.to_str().unwrap(), "--precision", "fp8"]);
     assert!(!ok && err.contains("fp8") && err.contains("bf16"), "{err}");
 }
+
+#[test]
+fn counts_of_zero_are_refused_at_parse_time_naming_the_argument() {
+    for args in [
+        &["rollout", "--checkpoint", "x", "--steps", "0"][..],
+        &["rollout", "--checkpoint", "x", "--candidates", "0"],
+        &["rollout", "--checkpoint", "x", "--horizon", "0"],
+        &["eval", "--seeds", "0"],
+        &["bench", "mpc", "--candidates", "0"],
+        &["rollout", "--checkpoint", "x", "--video-size", "321x240"],
+    ] {
+        let (ok, _, err) = limber(args);
+        let flag = args[args.len() - 2];
+        assert!(!ok, "{args:?} was accepted");
+        assert!(
+            err.contains(&format!("'{}", args[args.len() - 1])) && err.contains(flag),
+            "{args:?}: {err}"
+        );
+        // Refused before anything ran: the checkpoint "x" was never opened.
+        assert!(!err.contains("checkpoint"), "{args:?}: {err}");
+    }
+}

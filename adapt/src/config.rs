@@ -339,8 +339,35 @@ impl Config {
             })
         };
         let t = &self.train;
-        if t.m == 0 || t.k == 0 || t.m + t.k >= t.steps {
-            return bad("train.m and train.k must be positive and m + k below train.steps");
+        let counts = [
+            ("train.iterations", t.iterations),
+            ("train.rollouts", t.rollouts),
+            ("train.steps", t.steps),
+            ("train.epochs", t.epochs),
+            ("train.meta_batch", t.meta_batch),
+            ("train.m", t.m),
+            ("train.k", t.k),
+            ("train.batch", t.batch),
+            ("rule.steps", self.rule.steps),
+            ("mpc.candidates", self.mpc.candidates),
+            ("mpc.horizon", self.mpc.horizon),
+            ("eval.steps", self.eval.steps),
+            ("eval.error_horizon", self.eval.error_horizon),
+            ("eval.candidates", self.eval.candidates.unwrap_or(1)),
+            ("eval.horizon", self.eval.horizon.unwrap_or(1)),
+        ];
+        if let Some((key, _)) = counts.iter().find(|(_, v)| *v == 0) {
+            return bad(&format!("{key} = 0: it must be 1 or more"));
+        }
+        if !(t.lr.is_finite() && t.lr > 0.0) {
+            return bad(&format!("train.lr = {}: it must be a positive number", t.lr));
+        }
+        if t.m + t.k >= t.steps {
+            return bad(&format!(
+                "train.m + train.k = {}: it must be below train.steps ({})",
+                t.m + t.k,
+                t.steps
+            ));
         }
         if t.patience > 0 && t.validation_every < 2 {
             return bad("train.patience needs validation paths: train.validation_every of 2 or more");
@@ -372,17 +399,6 @@ impl Config {
                 None => return bad(&format!("train.task: no test task ({task:?})")),
             }
         }
-        let (test_candidates, test_horizon) = self.test_budget();
-        if self.mpc.candidates == 0
-            || self.mpc.horizon == 0
-            || self.eval.error_horizon == 0
-            || test_candidates == 0
-            || test_horizon == 0
-        {
-            return bad(
-                "mpc.candidates, mpc.horizon, eval.candidates, eval.horizon and eval.error_horizon must be positive",
-            );
-        }
         if let Some(f) = &self.mpc.filter {
             if ![f.velocity, f.acceleration, f.jerk]
                 .iter()
@@ -397,7 +413,10 @@ impl Config {
                 .replace("precision bf16", "mpc.precision = \"bf16\""));
         }
         if !(self.rule.alpha.is_finite() && self.rule.alpha > 0.0) && self.rule.kind != RuleKind::Mb {
-            return bad("rule.alpha must be a positive number");
+            return bad(&format!(
+                "rule.alpha = {}: it must be a positive number",
+                self.rule.alpha
+            ));
         }
         Ok(())
     }

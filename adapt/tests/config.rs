@@ -86,3 +86,33 @@ fn a_rule_picks_its_per_rule_table_for_every_env() {
     .to_string();
     assert!(e.contains("per_rule.rbac") && e.contains("meta_bach"), "{e}");
 }
+
+#[test]
+fn values_outside_their_range_are_refused_with_name_value_and_range() {
+    let quick = include_str!("../../configs/quick.toml");
+    let with = |key: &str, value: &str| {
+        let mut doc: toml::Table = toml::from_str(quick).unwrap();
+        let (table, field) = key.split_once('.').unwrap();
+        let v = toml::from_str::<toml::Table>(&format!("v = {value}")).unwrap()["v"].clone();
+        doc[table].as_table_mut().unwrap().insert(field.into(), v);
+        Config::from_toml(&toml::to_string(&doc).unwrap(), "q.toml")
+            .err()
+            .map(|e| e.to_string())
+    };
+    for (key, value, expected) in [
+        ("train.m", "0", "train.m = 0: it must be 1 or more"),
+        ("train.epochs", "0", "train.epochs = 0: it must be 1 or more"),
+        ("train.iterations", "0", "train.iterations = 0"),
+        ("rule.steps", "0", "rule.steps = 0"),
+        ("eval.steps", "0", "eval.steps = 0"),
+        ("mpc.candidates", "0", "mpc.candidates = 0"),
+        ("eval.candidates", "0", "eval.candidates = 0"),
+        ("rule.alpha", "-0.1", "rule.alpha = -0.1: it must be a positive number"),
+        ("train.lr", "0.0", "train.lr = 0: it must be a positive number"),
+        ("train.k", "1000", "train.m + train.k"),
+    ] {
+        let e = with(key, value).unwrap_or_else(|| panic!("{key} = {value} was accepted"));
+        assert!(e.contains("q.toml") && e.contains(expected), "{key} = {value}: {e}");
+    }
+    assert!(with("train.m", "8").is_none(), "a value in range is accepted");
+}
