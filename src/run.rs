@@ -5,6 +5,7 @@ use crate::{plots, runlog};
 use adapt::closed_loop::{self, LoopConfig, Rollout};
 use adapt::config::{Config, RuleConfig, RuleKind};
 use adapt::learner::Learner;
+use adapt::runlock::RunLock;
 use anyhow::{bail, Context, Result};
 use dynamics::infer::{NoAmx, Precision};
 use dynamics::kernels::amx;
@@ -64,8 +65,7 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
             &f.display().to_string(),
         )?
     } else {
-        std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
-        write(&dir.join("config.toml"), &cfg.to_toml())?;
+        // adapt::train writes it, under the run folder's lock.
         cfg.clone()
     };
     // One bar over the whole run: each iteration is 1,000 units, its rollouts the first 800.
@@ -366,7 +366,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
         Some(options) => video::renderers(&vec![&s.env; rules.len()], options)?,
         None => vec![],
     };
-    std::fs::create_dir_all(&spec.out).with_context(|| format!("create {}", spec.out.display()))?;
+    let _lock = RunLock::acquire(&spec.out)?;
     let stride = video::frame_stride(s.env.dt());
     let runs = rules
         .iter()
@@ -481,7 +481,7 @@ pub fn demo(
 
 /// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.
 pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
-    std::fs::create_dir_all(&spec.dir).with_context(|| format!("create {}", spec.dir.display()))?;
+    let _lock = RunLock::acquire(&spec.dir)?;
     let clock = std::time::Instant::now();
     let bar = bar();
     bar.set_length(0);

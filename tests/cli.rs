@@ -283,3 +283,29 @@ fn counts_of_zero_are_refused_at_parse_time_naming_the_argument() {
         assert!(!err.contains("checkpoint"), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_second_writer_of_a_run_folder_is_refused_and_a_dead_ones_lock_is_taken_over() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/adapt/tests/small.toml");
+    let dir = temp("locked");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_limber"))
+        .args(["train", "--config", config, "--out", dir.to_str().unwrap()])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let lock = dir.join(".lock");
+    while std::fs::read_to_string(&lock).map_or(true, |p| p.is_empty()) {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let (ok, _, err) = limber(&["train", "--config", config, "--out", dir.to_str().unwrap()]);
+    assert!(!ok, "a second writer ran");
+    assert!(
+        err.contains(&format!("in use by process {}", child.id())) && err.contains(dir.to_str().unwrap()),
+        "{err}"
+    );
+    // Killed, the first writer's lock goes with it: the folder resumes.
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let (ok, _, err) = limber(&["train", "--out", dir.to_str().unwrap(), "--resume"]);
+    assert!(ok, "{err}");
+}

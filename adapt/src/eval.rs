@@ -178,10 +178,8 @@ fn model(cfg: &Config, dir: &Path) -> Result<Learner, EvalError> {
         .is_none_or(|stored| stored.to_toml() != text);
     if stale {
         let _ = std::fs::remove_dir_all(dir);
-        std::fs::create_dir_all(dir).map_err(|e| EvalError::Spec(format!("create {}: {e}", dir.display())))?;
-        std::fs::write(dir.join("config.toml"), &text)
-            .map_err(|e| EvalError::Spec(format!("write {}: {e}", dir.display())))?;
     }
+    // Resumes a model whose training was killed; a fresh one writes its config.toml.
     Ok(train(cfg, dir, true, &mut |_, _| {}, |_| {})?)
 }
 

@@ -1,6 +1,7 @@
 //! Learning to adapt: the glue between `dynamics`, `envs` and `mpc`.
 //! Owns: learned models as planners see them, transition datasets and windows, update rules
-//! (MB, MB+DE, GBAC, RBAC), meta-training, the closed-loop rollout and model-error diagnostics.
+//! (MB, MB+DE, GBAC, RBAC), meta-training, the closed-loop rollout and model-error diagnostics,
+//! the evaluation suite and the one-writer lock of run folders.
 
 pub mod closed_loop;
 pub mod config;
@@ -9,4 +10,5 @@ pub mod eval;
 pub mod learner;
 pub mod model;
 pub mod oracle;
+pub mod runlock;
 pub mod train;

@@ -30,6 +30,8 @@ pub enum TrainError {
     Checkpoint(#[from] CheckpointError),
     #[error("model.blind: env {env} has no observation '{name}' (its observations: {names})")]
     Blind { env: String, name: String, names: String },
+    #[error(transparent)]
+    Lock(#[from] crate::runlock::LockError),
 }
 
 /// What one finished iteration reports.
@@ -150,10 +152,8 @@ pub fn train(
     progress: Progress,
     mut report: impl FnMut(&IterationReport),
 ) -> Result<Learner, TrainError> {
-    std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    // Held until training returns: a second writer of `dir` is refused, naming this process.
+    let _lock = crate::runlock::RunLock::acquire(dir)?;
     // An oracle trains on its task's env (a user's MJCF too), everyone else on the built-in one.
     let task = cfg.train.task.as_ref().and_then(|t| t.task());
     let mut env = match &task {
@@ -172,6 +172,13 @@ pub fn train(
         let history: Vec<IterationReport> = ck.meta("history").unwrap_or_default();
         (learner, data, history, done)
     } else {
+        // A fresh run records the values it trains with; `--resume` and the eval's model cache
+        // read them back.
+        let config = dir.join("config.toml");
+        let tmp = config.with_extension("toml.tmp");
+        std::fs::write(&tmp, cfg.to_toml())
+            .and_then(|_| std::fs::rename(&tmp, &config))
+            .map_err(|source| CheckpointError::Io { path: config, source })?;
         let mut rng = StdRng::seed_from_u64(cfg.seed);
         let learner = Learner::new(arch.clone(), cfg.rule.clone(), cfg.train.lr, &mut rng);
         (learner, Dataset::new(arch.obs, arch.act), vec![], 0)
