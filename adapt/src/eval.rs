@@ -191,12 +191,38 @@ struct Outcome {
     post: Option<f64>,
 }
 
+/// The hash a cached outcome carries over its key and value (`---\nxxh3:…` after them).
+fn checksum(key: &str, value: &str) -> String {
+    format!(
+        "xxh3:{:016x}",
+        xxhash_rust::xxh3::xxh3_64(format!("{key}\n---\n{value}").as_bytes())
+    )
+}
+
 impl Outcome {
-    /// The outcome stored at `path` for the same `key` (config and loop settings), if any.
-    fn cached(path: &Path, key: &str) -> Option<Self> {
-        let text = std::fs::read_to_string(path).ok()?;
-        let (stored_key, value) = text.split_once("\n---\n")?;
-        (stored_key == key).then(|| serde_json::from_str(value).ok()).flatten()
+    /// The outcome stored at `path` for the same `key` (config and loop settings), if any; a file
+    /// whose checksum does not match is an error naming it. `Ok(Some((o, false)))`: a file written
+    /// before checksums existed, used unchecked.
+    fn cached(path: &Path, key: &str) -> Result<Option<(Self, bool)>, EvalError> {
+        let Ok(text) = std::fs::read_to_string(path) else {
+            return Ok(None);
+        };
+        let corrupt = |what: &str| {
+            EvalError::Spec(format!(
+                "{} {what}: the file is corrupt; delete it to rerun that rollout",
+                path.display()
+            ))
+        };
+        let (stored_key, rest) = text.split_once("\n---\n").ok_or_else(|| corrupt("has no key"))?;
+        let (value, checked) = match rest.rsplit_once("\n---\n") {
+            Some((value, sum)) if sum == checksum(stored_key, value) => (value, true),
+            Some(_) => return Err(corrupt("does not match its checksum")),
+            None => (rest, false),
+        };
+        if stored_key != key {
+            return Ok(None);
+        }
+        Ok(serde_json::from_str(value).ok().map(|o| (o, checked)))
     }
 
     /// Written atomically (temp file, rename), so a kill leaves either nothing or the whole file.
@@ -205,7 +231,8 @@ impl Outcome {
         std::fs::create_dir_all(path.parent().expect("a file in a folder")).map_err(io)?;
         let tmp = path.with_extension("tmp");
         let value = serde_json::to_string(self).expect("an outcome serializes");
-        std::fs::write(&tmp, format!("{key}\n---\n{value}")).map_err(io)?;
+        let sum = checksum(key, &value);
+        std::fs::write(&tmp, format!("{key}\n---\n{value}\n---\n{sum}")).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
     }
 }
@@ -283,6 +310,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                 .flat_map(move |&m| (0..spec.seeds as u64).map(move |s| (t, m, s)))
         })
         .collect();
+    let unchecked = std::sync::atomic::AtomicUsize::new(0);
     let outcomes: Vec<Outcome> = jobs
         .par_iter()
         .map(|&(t, method, seed)| -> Result<Outcome, EvalError> {
@@ -302,7 +330,10 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
             if let Some(mjcf) = &task.task.mjcf {
                 key += &format!("\nmjcf {}", mjcf.display());
             }
-            if let Some(o) = Outcome::cached(&cache, &key) {
+            if let Some((o, checked)) = Outcome::cached(&cache, &key)? {
+                if !checked {
+                    unchecked.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
                 return Ok(o);
             }
             let mut env = task.task.env()?;
@@ -337,6 +368,12 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
             Ok(o)
         })
         .collect::<Result<_, _>>()?;
+    let unchecked = unchecked.into_inner();
+    if unchecked > 0 {
+        progress(&format!(
+            "warning: {unchecked} cached rollouts have no checksum (written before Limber checked its files); used unchecked"
+        ));
+    }
     let mut cells: Vec<Cell> = vec![];
     for (t, task) in tasks.iter().enumerate() {
         for &method in &spec.methods {

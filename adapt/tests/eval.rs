@@ -38,18 +38,29 @@ fn the_eval_table_is_reproducible_and_normalized() {
         assert_eq!(a.returns, b.returns, "{:?}", a.method);
         assert_eq!(a.returns.len(), 2);
     }
-    // A cached result is used as it is: altered on disk, the table shows the altered value.
+    // A cached result altered on disk no longer matches its checksum: the eval names the file.
     let cached = rollouts.join("k-mb-0.json");
     let text = std::fs::read_to_string(&cached).unwrap();
-    let (key, value) = text.split_once("\n---\n").unwrap();
+    let (key, rest) = text.split_once("\n---\n").unwrap();
+    let (value, _sum) = rest.rsplit_once("\n---\n").expect("a checksum");
     let mut v: serde_json::Value = serde_json::from_str(value).unwrap();
     v["ret"] = serde_json::json!(12345.0);
+    std::fs::write(&cached, format!("{key}\n---\n{v}\n---\n{_sum}")).unwrap();
+    let e = evaluate(&spec, &|_| {}).unwrap_err().to_string();
+    assert!(e.contains("k-mb-0.json") && e.contains("checksum"), "{e}");
+    // One written before checksums existed (key and value only) is used as it is, with a warning.
     std::fs::write(&cached, format!("{key}\n---\n{v}")).unwrap();
-    let third = evaluate(&spec, &|_| {}).unwrap();
+    let warnings = std::sync::Mutex::new(vec![]);
+    let third = evaluate(&spec, &|m| warnings.lock().unwrap().push(m.to_string())).unwrap();
     assert_eq!(
         third.iter().find(|c| c.method == Method::Mb).unwrap().returns[0],
         12345.0
     );
+    assert!(warnings
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|m| m.contains("1 cached rollouts have no checksum")));
     // GBAC's cells carry its model errors; the true model has none.
     let gbac = first.iter().find(|c| c.method == Method::Gbac).unwrap();
     assert!(gbac.pre_error.is_some() && gbac.post_error.is_some());

@@ -1,5 +1,8 @@
 //! Checkpoints as safetensors files: named parameter tensors plus a JSON metadata header
-//! (architecture, normalizers, config, version), so Python tools can open them too.
+//! (architecture, normalizers, config, version), so Python tools can open them too. safetensors
+//! has no checksum, so the header also carries an xxh3 hash of every tensor's bytes and of the
+//! other metadata (`checksums`), checked on load: a flipped bit is an error naming the file and
+//! the first tensor (or `metadata`) that differs, not a model that silently plans badly.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -45,6 +48,26 @@ pub enum CheckpointError {
         key: String,
         message: String,
     },
+    #[error("checkpoint {path}: {what} does not match its checksum: the file is corrupt (restore or recreate it)")]
+    Corrupt { path: PathBuf, what: String },
+}
+
+/// The metadata key of the checksums: `{"tensors": {name: hex}, "metadata": hex}`.
+const CHECKSUMS: &str = "checksums";
+
+fn xxh3(bytes: &[u8]) -> String {
+    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(bytes))
+}
+
+/// The hash of the header's other entries, as stored (strings), in key order.
+fn metadata_hash<'a>(entries: impl Iterator<Item = (&'a String, &'a String)>) -> String {
+    let mut sorted: Vec<_> = entries.filter(|(k, _)| k.as_str() != CHECKSUMS).collect();
+    sorted.sort();
+    let mut text = String::new();
+    for (k, v) in sorted {
+        text += &format!("{}:{k}={v}\n", k.len());
+    }
+    xxh3(text.as_bytes())
 }
 
 /// Named tensors and JSON metadata values.
@@ -163,7 +186,15 @@ impl<T: Float> Checkpoint<T> {
                 TensorView::new(T::DTYPE, vec![*r, *c], b).expect("sizes match by construction"),
             )
         });
-        let metadata: HashMap<String, String> = self.metadata.iter().map(|(k, v)| (k.clone(), v.to_string())).collect();
+        let mut metadata: HashMap<String, String> = self
+            .metadata
+            .iter()
+            .filter(|(k, _)| k.as_str() != CHECKSUMS)
+            .map(|(k, v)| (k.clone(), v.to_string()))
+            .collect();
+        let tensors: BTreeMap<&str, String> = bytes.iter().map(|(name, b, _)| (name.as_str(), xxh3(b))).collect();
+        let checksums = serde_json::json!({"tensors": tensors, "metadata": metadata_hash(metadata.iter())});
+        metadata.insert(CHECKSUMS.into(), checksums.to_string());
         let data = safetensors::serialize(views, Some(metadata)).map_err(|e| CheckpointError::Format {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -190,6 +221,29 @@ impl<T: Float> Checkpoint<T> {
             let value = serde_json::from_str(v).unwrap_or_else(|_| serde_json::Value::String(v.clone()));
             metadata.insert(k.clone(), value);
         }
+        let corrupt = |what: String| CheckpointError::Corrupt {
+            path: path.clone(),
+            what,
+        };
+        // Files written before checksums existed load unchecked, with a warning.
+        let sums: Option<BTreeMap<String, String>> = match metadata.remove(CHECKSUMS) {
+            None => {
+                eprintln!(
+                    "warning: {} has no checksums (written before Limber checked its files); loading it unchecked",
+                    path.display()
+                );
+                None
+            }
+            Some(v) => {
+                let stored = header.metadata().as_ref().expect("a checksum entry means metadata");
+                if v["metadata"].as_str() != Some(&metadata_hash(stored.iter())) {
+                    return Err(corrupt("the metadata".into()));
+                }
+                let tensors =
+                    serde_json::from_value(v["tensors"].clone()).map_err(|_| corrupt("the checksum table".into()))?;
+                Some(tensors)
+            }
+        };
         let mut tensors = Vec::new();
         let mut names: Vec<String> = st.names().into_iter().map(String::from).collect();
         names.sort();
@@ -215,9 +269,20 @@ impl<T: Float> Checkpoint<T> {
                     })
                 }
             };
+            if let Some(sums) = &sums {
+                if sums.get(&name) != Some(&xxh3(view.data())) {
+                    return Err(corrupt(format!("tensor `{name}`")));
+                }
+            }
             let size = std::mem::size_of::<T>();
             let values = view.data().chunks_exact(size).map(T::from_le_bytes).collect();
             tensors.push((name, Tensor::from_vec(values, shape)));
+        }
+        if let Some(sums) = &sums {
+            // A tensor the checksums list but the file lacks (its header edited) is corruption too.
+            if let Some(name) = sums.keys().find(|n| !tensors.iter().any(|(t, _)| t == *n)) {
+                return Err(corrupt(format!("the tensor list (`{name}` is gone)")));
+            }
         }
         Ok(Self {
             tensors,

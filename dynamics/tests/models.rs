@@ -139,6 +139,63 @@ fn checkpoints_round_trip_and_name_what_does_not_match() {
 }
 
 #[test]
+fn a_flipped_bit_anywhere_is_named_and_old_files_still_load() {
+    let dir = std::env::temp_dir().join(format!("limber-ckpt-bits-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("model.safetensors");
+    let mlp = Mlp::new(4, &[8, 8], 3);
+    let params: Params<f32> = mlp.init(&mut StdRng::seed_from_u64(2));
+    Checkpoint::new(&params)
+        .with_meta("architecture", &mlp)
+        .save(&path)
+        .unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let header_len = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&good[8..8 + header_len]).unwrap();
+    // One bit in each tensor's bytes, and one in a metadata value's digits.
+    let mut names: Vec<(String, usize)> = header
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| *k != "__metadata__")
+        .map(|(k, v)| (k.clone(), v["data_offsets"][0].as_u64().unwrap() as usize))
+        .collect();
+    names.sort();
+    for (name, offset) in &names {
+        let mut bad = good.clone();
+        bad[8 + header_len + offset + 1] ^= 0x04;
+        std::fs::write(&path, &bad).unwrap();
+        let e = Checkpoint::<f32>::load(&path).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("tensor `{name}`")) && e.contains("model.safetensors"),
+            "{e}"
+        );
+    }
+    let text = String::from_utf8_lossy(&good[8..8 + header_len]).into_owned();
+    let key = "hidden\\\":[8,8]";
+    let at = text.find(key).expect("the architecture in the header") + key.len() - 4;
+    let mut bad = good.clone();
+    bad[8 + at] = b'9'; // hidden [8,8] -> [9,8]: valid JSON, a wrong model
+    std::fs::write(&path, &bad).unwrap();
+    let e = Checkpoint::<f32>::load(&path).unwrap_err().to_string();
+    assert!(e.contains("metadata does not match its checksum"), "{e}");
+    // A file without checksums (as written before they existed) loads.
+    let mut plain = header.clone();
+    plain["__metadata__"].as_object_mut().unwrap().remove("checksums");
+    let plain_header = serde_json::to_vec(&plain).unwrap();
+    let mut old = (plain_header.len() as u64).to_le_bytes().to_vec();
+    old.extend(&plain_header);
+    old.extend(&good[8 + header_len..]);
+    std::fs::write(&path, &old).unwrap();
+    let loaded = Checkpoint::<f32>::load(&path).unwrap();
+    assert_eq!(
+        loaded.params(&mlp.param_shapes(), "").unwrap().values(),
+        params.values()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn mlp_inference_equals_the_graph_forward() {
     let rng = &mut StdRng::seed_from_u64(3);
     for bt in [0, 3] {
