@@ -54,6 +54,9 @@ pub enum CheckpointError {
 
 /// The metadata key of the checksums: `{"tensors": {name: hex}, "metadata": hex}`.
 const CHECKSUMS: &str = "checksums";
+/// A second key saying the file has checksums (and covered by them), so that a flipped bit in
+/// the key above cannot make a checked file pass for one written before checksums existed.
+const INTEGRITY: (&str, &str) = ("integrity", "xxh3");
 
 fn xxh3(bytes: &[u8]) -> String {
     format!("{:016x}", xxhash_rust::xxh3::xxh3_64(bytes))
@@ -192,6 +195,7 @@ impl<T: Float> Checkpoint<T> {
             .filter(|(k, _)| k.as_str() != CHECKSUMS)
             .map(|(k, v)| (k.clone(), v.to_string()))
             .collect();
+        metadata.insert(INTEGRITY.0.into(), serde_json::Value::from(INTEGRITY.1).to_string());
         let tensors: BTreeMap<&str, String> = bytes.iter().map(|(name, b, _)| (name.as_str(), xxh3(b))).collect();
         let checksums = serde_json::json!({"tensors": tensors, "metadata": metadata_hash(metadata.iter())});
         metadata.insert(CHECKSUMS.into(), checksums.to_string());
@@ -226,7 +230,12 @@ impl<T: Float> Checkpoint<T> {
             what,
         };
         // Files written before checksums existed load unchecked, with a warning.
+        let marked = metadata.remove(INTEGRITY.0).is_some();
         let sums: Option<BTreeMap<String, String>> = match metadata.remove(CHECKSUMS) {
+            None if marked => return Err(corrupt("the checksum table (it is gone)".into())),
+            None if metadata.get("format").and_then(|f| f.as_str()) != Some("limber") => {
+                return Err(corrupt("the header (no Limber format, no checksums)".into()))
+            }
             None => {
                 eprintln!(
                     "warning: {} has no checksums (written before Limber checked its files); loading it unchecked",

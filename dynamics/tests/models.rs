@@ -181,7 +181,9 @@ fn a_flipped_bit_anywhere_is_named_and_old_files_still_load() {
     assert!(e.contains("metadata does not match its checksum"), "{e}");
     // A file without checksums (as written before they existed) loads.
     let mut plain = header.clone();
-    plain["__metadata__"].as_object_mut().unwrap().remove("checksums");
+    let meta = plain["__metadata__"].as_object_mut().unwrap();
+    meta.remove("checksums");
+    meta.remove("integrity");
     let plain_header = serde_json::to_vec(&plain).unwrap();
     let mut old = (plain_header.len() as u64).to_le_bytes().to_vec();
     old.extend(&plain_header);
