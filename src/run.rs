@@ -58,8 +58,18 @@ pub fn train_config(
 }
 
 pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
+    let f = dir.join("config.toml");
+    // A run killed before it wrote its config has nothing to resume: it starts with the given one.
+    let resume = resume && {
+        if !f.exists() {
+            eprintln!(
+                "note: {} holds no run yet; starting one with the given config",
+                dir.display()
+            );
+        }
+        f.exists()
+    };
     let cfg = if resume {
-        let f = dir.join("config.toml");
         Config::from_toml(
             &std::fs::read_to_string(&f).with_context(|| format!("--resume: read {}", f.display()))?,
             &f.display().to_string(),
