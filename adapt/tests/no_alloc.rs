@@ -13,17 +13,41 @@ use rand::SeedableRng;
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+/// With `LIMBER_ALLOC_TRACE=1`, where each counted allocation came from (thread and backtrace).
+static TRACES: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(vec![]);
+static TRACING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+thread_local! {
+    /// Set while a backtrace is taken, whose own allocations are neither counted nor traced.
+    static IN_TRACE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if IN_TRACE.with(|t| t.get()) {
+        return;
+    }
+    ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+    if TRACING.load(Ordering::Relaxed) {
+        IN_TRACE.with(|t| t.set(true));
+        let thread = std::thread::current().name().unwrap_or("unnamed").to_string();
+        let trace = format!("thread {thread}:\n{}", std::backtrace::Backtrace::force_capture());
+        if let Ok(mut t) = TRACES.lock() {
+            t.push(trace);
+        }
+        IN_TRACE.with(|t| t.set(false));
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, size) }
     }
 }
@@ -39,25 +63,48 @@ fn reward(_s: &[f32], a: &[f32], n: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Allocations in 10 plans after 2 warm-up plans, the fewest over 3 rounds: a one-time lazy
-/// initialization in a rayon worker that joins late (seen once in CI) shows in one round only,
-/// while an allocation per plan shows in every round.
-fn allocations<D: BatchDynamics, P: Planner<D, RewardFn>>(model: &D, planner: &mut P) -> usize {
+/// Allocations in 10 plans after 2 warm-up plans, the fewest over 3 rounds.
+///
+/// What allocated in the rounds of 40 runs beside two busy processes, traced with
+/// `LIMBER_ALLOC_TRACE=1` (README, "Reliability"): libtest's main thread recording the running
+/// test (52 allocations), and on a rayon worker that took no part in the warm-up, three one-time
+/// initializations: its job FIFO when the thread starts late (rayon's `main_loop`, 27), its
+/// crossbeam-epoch registration on its first steal (27), faer's GEMM page buffer on its first
+/// product (private-gemm-x86's thread-local, 27). Nothing of the planners or models. So every
+/// worker first does a product and a steal (below), and the fewest over rounds drops the harness.
+fn allocations<D: BatchDynamics + Sync, P: Planner<D, RewardFn>>(model: &D, planner: &mut P) -> usize {
     let r: RewardFn = reward;
     let state = vec![0.1f32; 20];
+    rayon::broadcast(|_| {
+        let mut ws = model.workspace(8);
+        let mut next = vec![0.0f32; 8 * model.state_dim()];
+        model.begin(&mut ws);
+        model.predict(&mut ws, &vec![0.1; 8 * 20], &vec![0.1; 8 * 6], &mut next);
+        rayon::join(|| (), || ());
+    });
     for _ in 0..2 {
         planner.plan(model, &r, &state);
     }
-    (0..3)
+    let trace = std::env::var("LIMBER_ALLOC_TRACE").is_ok();
+    let rounds: Vec<usize> = (0..3)
         .map(|_| {
+            TRACING.store(trace, Ordering::SeqCst);
             let before = ALLOCATIONS.load(Ordering::SeqCst);
             for _ in 0..10 {
                 assert!(planner.plan(model, &r, &state).predicted_return.is_finite());
             }
-            ALLOCATIONS.load(Ordering::SeqCst) - before
+            let n = ALLOCATIONS.load(Ordering::SeqCst) - before;
+            TRACING.store(false, Ordering::SeqCst);
+            n
         })
-        .min()
-        .unwrap()
+        .collect();
+    if trace && rounds.iter().any(|&n| n > 0) {
+        eprintln!("allocations per round: {rounds:?}");
+        for t in TRACES.lock().unwrap().drain(..) {
+            eprintln!("{t}");
+        }
+    }
+    rounds.into_iter().min().unwrap()
 }
 
 #[test]

@@ -43,11 +43,19 @@ fn batched_forward_allocates_nothing_after_warm_up() {
     // Run inside the pool, as the planner does: jobs then go to the workers' own deques.
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     let counted = pool.install(|| {
+        // Each worker's one-time initializations first (its first steal registers it with
+        // crossbeam-epoch, its first product fills faer's thread-local GEMM pages): traced in
+        // adapt/tests/no_alloc.rs, outside every call measured here.
+        rayon::broadcast(|_| {
+            let mut own = MlpInference::new(&mlp, &params);
+            own.forward(&x[..8 * 26], &mut vec![0.0; 8 * 20]);
+            rayon::join(|| (), || ());
+        });
         mlp_inf.forward(&x, &mut out);
         lstm_inf.reset(rows, &[], &[]);
         lstm_inf.step(&x, &mut out);
-        // The fewest over three rounds: a rayon worker's one-time lazy initialization (seen once
-        // in CI) shows in one round only; an allocation per call shows in every round.
+        // The fewest over three rounds: libtest's main thread, recording the running test, can
+        // allocate once while the first round runs; an allocation per call shows in every round.
         (0..3)
             .map(|_| {
                 let before = ALLOCATIONS.load(Ordering::SeqCst);
