@@ -79,7 +79,7 @@ fn allocations<D: BatchDynamics + Sync, P: Planner<D, RewardFn>>(model: &D, plan
         let mut ws = model.workspace(8);
         let mut next = vec![0.0f32; 8 * model.state_dim()];
         model.begin(&mut ws);
-        model.predict(&mut ws, &vec![0.1; 8 * 20], &vec![0.1; 8 * 6], &mut next);
+        model.predict(&mut ws, &[0.1; 8 * 20], &[0.1; 8 * 6], &mut next);
         rayon::join(|| (), || ());
     });
     for _ in 0..2 {
