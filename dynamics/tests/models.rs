@@ -179,6 +179,13 @@ fn a_flipped_bit_anywhere_is_named_and_old_files_still_load() {
     std::fs::write(&path, &bad).unwrap();
     let e = Checkpoint::<f32>::load(&path).unwrap_err().to_string();
     assert!(e.contains("metadata does not match its checksum"), "{e}");
+    // The hole fuzzing found: one flipped bit in the `checksums` key is not an old file.
+    let key_at = text.find("checksums").unwrap();
+    let mut bad = good.clone();
+    bad[8 + key_at + 2] ^= 0x01;
+    std::fs::write(&path, &bad).unwrap();
+    let e = Checkpoint::<f32>::load(&path).unwrap_err().to_string();
+    assert!(e.contains("checksum"), "{e}");
     // A file without checksums (as written before they existed) loads.
     let mut plain = header.clone();
     let meta = plain["__metadata__"].as_object_mut().unwrap();
