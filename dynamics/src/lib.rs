@@ -1,8 +1,10 @@
 //! Limber's autodiff core and neural models; knows nothing about robots.
 //! Owns: tensors and the one GEMM dispatch, reverse mode with exact higher-order gradients,
-//! functional MLP/LSTM models, optimizers, normalizers, checkpoints and the tape-free inference path.
+//! functional MLP/LSTM models, convolutions for vision policies, optimizers, normalizers,
+//! checkpoints and the tape-free inference path.
 
 pub mod checkpoint;
+pub mod conv;
 pub mod infer;
 pub mod kernels;
 pub mod meta;
@@ -15,8 +17,10 @@ pub mod tensor;
 pub mod var;
 
 pub use checkpoint::{Checkpoint, CheckpointError};
+pub use conv::{spatial_soft_argmax, Conv2d};
 pub use nn::{Linear, Lstm, LstmState, Mlp, Params};
 pub use normalizer::Normalizer;
+pub use ops::Gather;
 pub use tensor::{Axis, Shape, Tensor};
 pub use var::{grad, no_grad, Var};
 

@@ -5,6 +5,7 @@
 //! abs) are constants: their own derivative is zero almost everywhere.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
+use std::sync::Arc;
 
 use crate::tensor::{Axis, Shape, Tensor};
 use crate::var::Var;
@@ -36,6 +37,35 @@ pub(crate) enum Op<T: Float> {
     BroadcastTo(Var<T>),
     Slice(Var<T>, Axis, usize),
     Concat(Vec<Var<T>>, Axis),
+    Gather(Var<T>, Arc<Gather>),
+    Scatter(Var<T>, Arc<Gather>),
+}
+
+/// A fixed linear re-indexing of a tensor's elements (row-major): `out[i] = x[src[i]]`, or 0
+/// where `src[i]` is [`Gather::ZERO`]. Reshapes, permutations and im2col are each one. Its
+/// adjoint scatters back (summing where an element was read more than once); each is the other's
+/// backward, so both are differentiable to any order.
+#[derive(Debug)]
+pub struct Gather {
+    pub(crate) src: Vec<u32>,
+    pub(crate) from: Shape,
+    pub(crate) to: Shape,
+}
+
+impl Gather {
+    /// An output element that reads nothing (im2col's padding).
+    pub const ZERO: u32 = u32::MAX;
+
+    /// `src` has one entry per element of `to` (row-major), each an element of `from` or ZERO.
+    pub fn new(src: Vec<u32>, from: Shape, to: Shape) -> Arc<Self> {
+        assert_eq!(src.len(), to.0 * to.1, "one source per output element");
+        let n = (from.0 * from.1) as u32;
+        assert!(
+            src.iter().all(|&s| s < n || s == Self::ZERO),
+            "sources inside the input"
+        );
+        Arc::new(Self { src, from, to })
+    }
 }
 
 impl<T: Float> Op<T> {
@@ -59,7 +89,9 @@ impl<T: Float> Op<T> {
             | Clip(a, ..)
             | SumTo(a)
             | BroadcastTo(a)
-            | Slice(a, ..) => vec![a],
+            | Slice(a, ..)
+            | Gather(a, _)
+            | Scatter(a, _) => vec![a],
             Concat(parts, _) => parts.iter().collect(),
         }
     }
@@ -84,7 +116,9 @@ impl<T: Float> Op<T> {
             | Clip(a, ..)
             | SumTo(a)
             | BroadcastTo(a)
-            | Slice(a, ..) => vec![a],
+            | Slice(a, ..)
+            | Gather(a, _)
+            | Scatter(a, _) => vec![a],
             Concat(parts, _) => parts,
         }
     }
@@ -183,6 +217,8 @@ impl<T: Float> Op<T> {
                 }
                 Var::concat(&parts, *axis)
             }),
+            Gather(a, index) => push(a, &|| g.scatter(index)),
+            Scatter(a, index) => push(a, &|| g.gather(index)),
             Concat(parts, axis) => {
                 let mut offset = 0;
                 for p in parts {
@@ -401,6 +437,40 @@ impl<T: Float> Var<T> {
         }
         let values: Vec<&Tensor<T>> = parts.iter().map(Var::value).collect();
         Var::from_op(Tensor::concat(&values, axis), Op::Concat(parts.to_vec(), axis))
+    }
+
+    /// `out[i] = self[index.src[i]]` (see [`Gather`]).
+    pub fn gather(&self, index: &Arc<Gather>) -> Var<T> {
+        assert_eq!(self.shape(), index.from, "gather: input shape");
+        let x = self.value().data();
+        let out: Vec<T> = index
+            .src
+            .iter()
+            .map(|&s| if s == Gather::ZERO { T::zero() } else { x[s as usize] })
+            .collect();
+        Var::from_op(Tensor::from_vec(out, index.to), Op::Gather(self.clone(), index.clone()))
+    }
+
+    /// The adjoint of [`Var::gather`]: each element added into the one it was read from.
+    pub fn scatter(&self, index: &Arc<Gather>) -> Var<T> {
+        assert_eq!(self.shape(), index.to, "scatter: input shape");
+        let mut out = vec![T::zero(); index.from.0 * index.from.1];
+        for (&s, &g) in index.src.iter().zip(self.value().data()) {
+            if s != Gather::ZERO {
+                out[s as usize] = out[s as usize] + g;
+            }
+        }
+        Var::from_op(
+            Tensor::from_vec(out, index.from),
+            Op::Scatter(self.clone(), index.clone()),
+        )
+    }
+
+    /// The same elements (row-major) in another shape.
+    pub fn reshape(&self, shape: Shape) -> Var<T> {
+        let (from, n) = (self.shape(), self.shape().0 * self.shape().1);
+        assert_eq!(n, shape.0 * shape.1, "reshape {from:?} to {shape:?}");
+        self.gather(&Gather::new((0..n as u32).collect(), from, shape))
     }
 
     /// Normalizes each row to zero mean and unit variance (a composite of the ops above).

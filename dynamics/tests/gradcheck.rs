@@ -1,11 +1,21 @@
 //! Every op: gradient vs central differences in f64, and gradient-of-gradient (Hessian-vector
 //! product) vs central differences of gradients.
 
-use dynamics::{grad, Axis, Tensor, Var};
+use dynamics::{grad, spatial_soft_argmax, Axis, Conv2d, Tensor, Var};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 type F = Box<dyn Fn(&[Var<f64>]) -> Var<f64>>;
+
+/// A 5 × 5 × 2 image, a 3 × 3 kernel, stride 2, padding 1: 3 × 3 outputs.
+const CONV: Conv2d = Conv2d {
+    height: 5,
+    width: 5,
+    channels: 2,
+    kernel: (3, 3),
+    stride: 2,
+    padding: 1,
+};
 
 /// Values in ±[lo, hi] with a random sign, away from kinks at 0 (ReLU, abs).
 fn away_from_zero(rng: &mut StdRng, shape: (usize, usize), lo: f64, hi: f64) -> Tensor<f64> {
@@ -244,6 +254,45 @@ fn every_op_matches_finite_differences_to_second_order() {
             Box::new(|x| x[0].mse(&x[1])),
             vec![a(rng, (3, 4)), a(rng, (3, 4))],
         ),
+        (
+            "reshape",
+            Box::new(|x| x[0].reshape((2, 6)).square()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "conv2d (im2col, GEMM; col2im backward), stride 2, padding 1",
+            Box::new(|x| CONV.forward(&x[0], &x[1], &x[2]).square()),
+            vec![a(rng, (2, 5 * 5 * 2)), a(rng, (3 * 3 * 2, 3)), a(rng, (1, 3))],
+        ),
+        (
+            "conv2d, stride 1, no padding, 2×1 kernel",
+            Box::new(|x| {
+                let conv = Conv2d {
+                    height: 3,
+                    width: 4,
+                    channels: 1,
+                    kernel: (2, 1),
+                    stride: 1,
+                    padding: 0,
+                };
+                conv.forward(&x[0], &x[1], &x[2]).tanh()
+            }),
+            vec![a(rng, (2, 12)), a(rng, (2, 2)), a(rng, (1, 2))],
+        ),
+        (
+            "spatial soft-argmax",
+            Box::new(|x| spatial_soft_argmax(&x[0], 3, 4, 2)),
+            vec![a(rng, (2, 3 * 4 * 2))],
+        ),
+        (
+            "conv2d, layer norm, ReLU, spatial soft-argmax (a vision policy's stack)",
+            Box::new(|x| {
+                let y = CONV.forward(&x[0], &x[1], &x[2]).layer_norm(1e-5).relu();
+                let (h, w) = CONV.out_hw();
+                spatial_soft_argmax(&y, h, w, 3)
+            }),
+            vec![a(rng, (2, 5 * 5 * 2)), a(rng, (3 * 3 * 2, 3)), a(rng, (1, 3))],
+        ),
     ];
     for (name, f, inputs) in cases {
         check(name, f, inputs, rng);
@@ -311,4 +360,56 @@ fn models_match_finite_differences_to_second_order() {
         Var::concat(&outs, Axis::Rows)
     });
     check("lstm over three steps", f, params, rng);
+}
+
+#[test]
+fn conv2d_equals_a_direct_convolution_and_soft_argmax_finds_the_peak() {
+    let rng = &mut StdRng::seed_from_u64(3);
+    let (n, oc) = (2, 3);
+    let x = Tensor::from_fn((n, 5 * 5 * 2), |_, _| rng.random_range(-1.0..1.0));
+    let w = Tensor::from_fn((3 * 3 * 2, oc), |_, _| rng.random_range(-1.0..1.0));
+    let b = Tensor::from_fn((1, oc), |_, _| rng.random_range(-1.0..1.0));
+    let y = CONV.forward(
+        &Var::constant(x.clone()),
+        &Var::constant(w.clone()),
+        &Var::constant(b.clone()),
+    );
+    let (oh, ow) = CONV.out_hw();
+    assert_eq!((oh, ow), (3, 3));
+    assert_eq!(y.shape(), (n, oh * ow * oc));
+    let at = |t: &Tensor<f64>, r: usize, c: usize| t.data()[r * t.shape().1 + c];
+    for i in 0..n {
+        for yy in 0..oh {
+            for xx in 0..ow {
+                for o in 0..oc {
+                    let mut direct = at(&b, 0, o);
+                    for ky in 0..3 {
+                        for kx in 0..3 {
+                            let (sy, sx) = ((yy * 2 + ky) as isize - 1, (xx * 2 + kx) as isize - 1);
+                            if sy < 0 || sx < 0 || sy >= 5 || sx >= 5 {
+                                continue;
+                            }
+                            for c in 0..2 {
+                                let pixel = at(&x, i, (sy as usize * 5 + sx as usize) * 2 + c);
+                                direct += pixel * at(&w, (ky * 3 + kx) * 2 + c, o);
+                            }
+                        }
+                    }
+                    let got = at(y.value(), i, (yy * ow + xx) * oc + o);
+                    assert!(
+                        (got - direct).abs() < 1e-12,
+                        "({i}, {yy}, {xx}, {o}): {got} vs {direct}"
+                    );
+                }
+            }
+        }
+    }
+    // A sharp peak in channel 1 at (h 2, w 3) of a 3 × 4 map: soft-argmax ≈ (x 1, y 1) there.
+    let mut img = vec![0.0f64; 3 * 4 * 2];
+    img[(2 * 4 + 3) * 2 + 1] = 50.0;
+    img[0] = 50.0; // channel 0 peaks at the top-left pixel: (−1, −1)
+    let s = spatial_soft_argmax(&Var::constant(Tensor::from_vec(img, (1, 24))), 3, 4, 2);
+    let v = s.value().data();
+    assert!((v[0] + 1.0).abs() < 1e-6 && (v[1] + 1.0).abs() < 1e-6, "{v:?}");
+    assert!((v[2] - 1.0).abs() < 1e-6 && (v[3] - 1.0).abs() < 1e-6, "{v:?}");
 }
