@@ -83,13 +83,7 @@ fn every_env_renders_a_scene_that_follows_the_state() {
 fn the_disabled_joint_is_red_in_the_frame() {
     let mut env = Env::new(EnvKind::Cheetah).unwrap();
     env.reset(0).unwrap();
-    let big = RenderOptions {
-        width: 320,
-        height: 240,
-        camera: Camera::Auto,
-        shadows: false,
-    };
-    let mut r = Renderer::new(&env, &big).unwrap();
+    let mut r = Renderer::new(&env, &RenderOptions::default()).unwrap();
     let plain = red(r.render(&Snapshot::of(&env)).unwrap());
     env.set_schedule(Schedule::Fixed(Perturbation::DisabledJoint { joint: 3 }));
     env.reset(0).unwrap();
@@ -105,13 +99,7 @@ fn the_arm_force_is_drawn_as_an_arrow() {
     let mut env = Env::new(EnvKind::Arm).unwrap();
     env.reset(0).unwrap();
     lift(&mut env);
-    let big = RenderOptions {
-        width: 320,
-        height: 240,
-        camera: Camera::Auto,
-        shadows: false,
-    };
-    let mut r = Renderer::new(&env, &big).unwrap();
+    let mut r = Renderer::new(&env, &RenderOptions::default()).unwrap();
     let none = r.render(&Snapshot::of(&env)).unwrap().to_vec();
     env.set_schedule(Schedule::Fixed(Perturbation::ObjectForce { g: 2.0 }));
     env.reset(0).unwrap();
