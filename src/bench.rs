@@ -259,3 +259,64 @@ pub fn lstm_dynamics(
     let params = lstm.init::<f32>(&mut StdRng::seed_from_u64(0));
     adapt::model::LstmDynamics::with_precision(&lstm, &params, adapt::model::Scaling::identity(obs, act), precision)
 }
+
+/// Vision MIL's convolution stack (thesis B.2.1, reaching: 80 × 64 RGB images, three 3 × 3
+/// convolutions of 30 filters, stride 2, padding 1, ReLU), forward and the gradient with respect
+/// to the images and every filter: the work one meta-gradient does per batch of images.
+pub struct ConvWorkload {
+    images: dynamics::Var<f32>,
+    layers: Vec<(dynamics::Conv2d, dynamics::Var<f32>, dynamics::Var<f32>)>,
+}
+
+impl ConvWorkload {
+    pub fn new(images: usize) -> Self {
+        use dynamics::Conv2d;
+        use rand::Rng;
+        let mut rng = StdRng::seed_from_u64(0);
+        let mut random = |shape: (usize, usize), scale: f32| {
+            Var::param(Tensor::from_fn(shape, |_, _| rng.random_range(-scale..scale)))
+        };
+        let (mut h, mut w, mut c) = (64, 80, 3);
+        let mut layers = vec![];
+        for _ in 0..3 {
+            let conv = Conv2d {
+                height: h,
+                width: w,
+                channels: c,
+                kernel: (3, 3),
+                stride: 2,
+                padding: 1,
+            };
+            let scale = (6.0 / (conv.patch() + 30) as f32).sqrt();
+            layers.push((conv, random((conv.patch(), 30), scale), random((1, 30), 0.1)));
+            (h, w) = conv.out_hw();
+            c = 30;
+        }
+        Self {
+            images: random((images, 64 * 80 * 3), 1.0),
+            layers,
+        }
+    }
+
+    /// Multiply-adds ×2 of the forward GEMMs, and twice that for the backward (input and filters).
+    pub fn flops(&self) -> f64 {
+        let n = self.images.shape().0 as f64;
+        self.layers
+            .iter()
+            .map(|(conv, ..)| {
+                let (oh, ow) = conv.out_hw();
+                3.0 * 2.0 * n * (oh * ow * conv.patch() * 30) as f64
+            })
+            .sum()
+    }
+
+    pub fn run(&self) {
+        let mut x = self.images.clone();
+        let mut wrt = vec![self.images.clone()];
+        for (conv, w, b) in &self.layers {
+            x = conv.forward(&x, w, b).relu();
+            wrt.extend([w.clone(), b.clone()]);
+        }
+        std::hint::black_box(dynamics::grad(&x.sum(), &wrt, false));
+    }
+}

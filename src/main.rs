@@ -218,6 +218,15 @@ enum Bench {
         #[command(flatten)]
         run: Run,
     },
+    /// Vision MIL's convolutions (80×64 RGB, 3 × 3 × 30 filters, stride 2, three layers), forward
+    /// and backward through the autodiff core, in GFLOP/s of their GEMMs.
+    Conv {
+        /// Images per batch.
+        #[arg(long, value_parser = at_least_one, default_value_t = 100)]
+        images: usize,
+        #[command(flatten)]
+        run: Run,
+    },
     /// Frames per second of MuJoCo's offscreen renderer, and of the whole video path (render,
     /// overlay, H.264), at each size.
     Render {
@@ -460,6 +469,17 @@ fn main() -> Result<()> {
                 }
                 other => anyhow::bail!("unknown model '{other}' (one of: mlp, lstm)"),
             }
+        }
+        Command::Bench(Bench::Conv { images, run }) => {
+            let w = bench::ConvWorkload::new(images);
+            let t = bench::time(1, run.repeats, || w.run());
+            report(
+                run.json,
+                serde_json::json!({
+                    "bench": "conv", "images": images, "p50_ms": t.p50_ms,
+                    "gflops": w.flops() / (t.p50_ms * 1e-3) / 1e9,
+                }),
+            );
         }
         Command::Bench(Bench::Render {
             env,
