@@ -275,11 +275,57 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
         .iter()
         .map(|t| spec.config.for_env(t.task.env, "eval config"))
         .collect::<Result<_, _>>()?;
-    // Models, trained in order (training itself is parallel inside).
+    // Every rollout, with where its result is cached and the values it depends on.
+    let jobs: Vec<(usize, Method, u64)> = (0..tasks.len())
+        .flat_map(|t| {
+            spec.methods
+                .iter()
+                .flat_map(move |&m| (0..spec.seeds as u64).map(move |s| (t, m, s)))
+        })
+        .collect();
+    let loop_cfg =
+        |t: usize, seed: u64| LoopConfig::test(&configs[t], tasks[t].task.steps(), spec.config.seed * 1000 + seed);
+    let cache_of = |&(t, method, seed): &(usize, Method, u64)| {
+        let task = &tasks[t];
+        let loop_cfg = loop_cfg(t, seed);
+        // A finished rollout is kept, so a killed eval (or one run in parts) redoes nothing.
+        let path = spec
+            .dir
+            .join("rollouts")
+            .join(format!("{}-{}-{}.json", task.id, method.name(), loop_cfg.seed));
+        // MPC on the true model depends on the planner settings alone, not on any training.
+        let mut key = match method {
+            Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
+            _ => format!("{}\n{:?}", configs[t].to_toml(), loop_cfg),
+        };
+        if let Some(mjcf) = &task.task.mjcf {
+            key += &format!("\nmjcf {}", mjcf.display());
+        }
+        (path, key)
+    };
+    let unchecked = std::sync::atomic::AtomicUsize::new(0);
+    let cached: Vec<Option<Outcome>> = jobs
+        .iter()
+        .map(|job| {
+            let (path, key) = cache_of(job);
+            Ok(Outcome::cached(&path, &key)?.map(|(o, checked)| {
+                if !checked {
+                    unchecked.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+                o
+            }))
+        })
+        .collect::<Result<_, EvalError>>()?;
+    // Models, trained in order (training itself is parallel inside), and only those that a
+    // rollout still needs: a table whose rollouts are all cached is rebuilt without any.
     let mut models: Vec<((String, Method), Learner)> = vec![];
-    for (task, task_cfg) in tasks.iter().zip(&configs) {
+    for (t, (task, task_cfg)) in tasks.iter().zip(&configs).enumerate() {
         for &method in &spec.methods {
-            if method == Method::TrueModel {
+            let needed = jobs
+                .iter()
+                .zip(&cached)
+                .any(|(j, c)| j.0 == t && j.1 == method && c.is_none());
+            if method == Method::TrueModel || !needed {
                 continue;
             }
             let mut cfg = task_cfg.clone();
@@ -302,40 +348,18 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
         }
     }
     let find = |id: &str, m: Method| models.iter().find(|((t, mm), _)| t == id && *mm == m).map(|(_, l)| l);
-    // Every rollout, in parallel.
-    let jobs: Vec<(usize, Method, u64)> = (0..tasks.len())
-        .flat_map(|t| {
-            spec.methods
-                .iter()
-                .flat_map(move |&m| (0..spec.seeds as u64).map(move |s| (t, m, s)))
-        })
-        .collect();
-    let unchecked = std::sync::atomic::AtomicUsize::new(0);
+    // Every rollout not cached, in parallel.
     let outcomes: Vec<Outcome> = jobs
         .par_iter()
-        .map(|&(t, method, seed)| -> Result<Outcome, EvalError> {
+        .zip(&cached)
+        .map(|(job, cached)| -> Result<Outcome, EvalError> {
+            if let Some(o) = cached {
+                return Ok(o.clone());
+            }
+            let &(t, method, seed) = job;
             let task = &tasks[t];
-            let seed = spec.config.seed * 1000 + seed;
-            let loop_cfg = LoopConfig::test(&configs[t], task.task.steps(), seed);
-            // A finished rollout is kept, so a killed eval (or one run in parts) redoes nothing.
-            let cache = spec
-                .dir
-                .join("rollouts")
-                .join(format!("{}-{}-{seed}.json", task.id, method.name()));
-            // MPC on the true model depends on the planner settings alone, not on any training.
-            let mut key = match method {
-                Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
-                _ => format!("{}\n{:?}", configs[t].to_toml(), loop_cfg),
-            };
-            if let Some(mjcf) = &task.task.mjcf {
-                key += &format!("\nmjcf {}", mjcf.display());
-            }
-            if let Some((o, checked)) = Outcome::cached(&cache, &key)? {
-                if !checked {
-                    unchecked.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                }
-                return Ok(o);
-            }
+            let loop_cfg = loop_cfg(t, seed);
+            let (path, key) = cache_of(job);
             let mut env = task.task.env()?;
             let o = if method == Method::TrueModel {
                 Outcome {
@@ -358,11 +382,12 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                     post: r.post_error_median(),
                 }
             };
-            o.store(&cache, &key)?;
+            o.store(&path, &key)?;
             progress(&format!(
-                "{} {} seed {seed}: return {:.1}",
+                "{} {} seed {}: return {:.1}",
                 task.label(),
                 method.name(),
+                loop_cfg.seed,
                 o.ret
             ));
             Ok(o)

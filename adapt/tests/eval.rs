@@ -61,6 +61,13 @@ fn the_eval_table_is_reproducible_and_normalized() {
         .unwrap()
         .iter()
         .any(|m| m.contains("1 cached rollouts have no checksum")));
+    // Every rollout cached: the table is rebuilt without training (or loading) any model.
+    std::fs::remove_dir_all(dir.join("models")).unwrap();
+    let fourth = evaluate(&spec, &|_| {}).unwrap();
+    assert!(!dir.join("models").exists(), "no model was trained");
+    for (a, b) in third.iter().zip(&fourth) {
+        assert_eq!(a.returns, b.returns);
+    }
     // GBAC's cells carry its model errors; the true model has none.
     let gbac = first.iter().find(|c| c.method == Method::Gbac).unwrap();
     assert!(gbac.pre_error.is_some() && gbac.post_error.is_some());
