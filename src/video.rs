@@ -22,8 +22,8 @@ pub fn frame_stride(dt: f64) -> usize {
     ((1.0 / 30.0) / dt).round().max(1.0) as usize
 }
 
-/// What one rollout left for its pane: the env (for its model), the snapshots taken every
-/// `frame_stride` steps, and the rollout's records for the overlay.
+/// What one rollout leaves for drawing it: the env (for its model) and the snapshots taken every
+/// `frame_stride` steps, each with its step.
 pub struct Recording {
     pub env: Env,
     pub frames: Vec<(usize, Snapshot)>,
