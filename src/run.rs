@@ -393,7 +393,14 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
                 rollout,
             })
             .collect();
-        video::write(&mp4, &panes, &mut renderers, s.env.dt(), stride)?
+        let bar = bar();
+        bar.set_message("video");
+        let frames = video::write(&mp4, &panes, &mut renderers, (s.env.dt(), stride), &mut |done, of| {
+            bar.set_length(of as u64);
+            bar.set_position(done as u64);
+        })?;
+        bar.finish_and_clear();
+        frames
     } else {
         vec![vec![]; rules.len()]
     };

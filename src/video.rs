@@ -229,8 +229,15 @@ pub fn renderers(envs: &[&Env], options: &RenderOptions) -> Result<Vec<Renderer>
 }
 
 /// Renders the panes side by side into `path` (every pane has the same frames); returns each
-/// pane's frames as JPEG with their step, for the pane's MCAP log.
-pub fn write(path: &Path, panes: &[Pane], renderers: &mut [Renderer], dt: f64, stride: usize) -> Result<Vec<Jpegs>> {
+/// pane's frames as JPEG with their step, for the pane's MCAP log. `progress(done, frames)`
+/// follows along.
+pub fn write(
+    path: &Path,
+    panes: &[Pane],
+    renderers: &mut [Renderer],
+    (dt, stride): (f64, usize),
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<Jpegs>> {
     let (w, h) = {
         let o = renderers[0].options();
         (o.width, o.height)
@@ -252,6 +259,7 @@ pub fn write(path: &Path, panes: &[Pane], renderers: &mut [Renderer], dt: f64, s
             }
         }
         video.push(&frame)?;
+        progress(f + 1, count);
     }
     video.finish()?;
     Ok(jpegs)
