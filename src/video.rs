@@ -155,15 +155,16 @@ impl Mp4Video {
     }
 }
 
-/// The overlay of step `t` of a pane: label, step and return so far, the K-step errors of the
-/// step's model (pre → post), and for 2 s after it the perturbation that took effect.
-fn overlay_lines(pane: &Pane, t: usize, dt: f64) -> Vec<(String, RGBColor)> {
+/// The overlay of step `t` of a pane: label, step and return so far (`returns[t]`, the running
+/// sum), the K-step errors of the step's model (pre → post), and for 2 s after it the
+/// perturbation that took effect.
+fn overlay_lines(pane: &Pane, returns: &[f64], t: usize, dt: f64) -> Vec<(String, RGBColor)> {
     let records = &pane.rollout.records;
     let mut lines = vec![];
     if let Some(label) = &pane.label {
         lines.push((label.clone(), RGBColor(255, 220, 90)));
     }
-    let ret: f64 = records[..=t].iter().map(|r| r.reward).sum();
+    let ret = returns[t];
     lines.push((
         format!("t {:.1} s  step {t}  return {ret:.1}", (t + 1) as f64 * dt),
         WHITE,
@@ -247,11 +248,25 @@ pub fn write(
     let mut frame = vec![0u8; w * n * h * 3];
     let mut jpegs = vec![vec![]; n];
     let count = panes.iter().map(|p| p.recording.frames.len()).min().unwrap_or(0);
+    // Each pane's return after every step, summed once.
+    let returns: Vec<Vec<f64>> = panes
+        .iter()
+        .map(|p| {
+            p.rollout
+                .records
+                .iter()
+                .scan(0.0, |sum, r| {
+                    *sum += r.reward;
+                    Some(*sum)
+                })
+                .collect()
+        })
+        .collect();
     for f in 0..count {
         for (i, (pane, renderer)) in panes.iter().zip(renderers.iter_mut()).enumerate() {
             let (t, snapshot) = &pane.recording.frames[f];
             let mut rgb = renderer.render(snapshot)?.to_vec();
-            draw_overlay(&mut rgb, w, h, &overlay_lines(pane, *t, dt))?;
+            draw_overlay(&mut rgb, w, h, &overlay_lines(pane, &returns[i], *t, dt))?;
             jpegs[i].push((*t, jpeg(&rgb, w, h)?));
             for (row, line) in rgb.chunks(w * 3).enumerate() {
                 let start = (row * w * n + i * w) * 3;

@@ -303,12 +303,12 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
         }
         (path, key)
     };
+    let caches: Vec<(PathBuf, String)> = jobs.iter().map(cache_of).collect();
     let unchecked = std::sync::atomic::AtomicUsize::new(0);
-    let cached: Vec<Option<Outcome>> = jobs
+    let cached: Vec<Option<Outcome>> = caches
         .iter()
-        .map(|job| {
-            let (path, key) = cache_of(job);
-            Ok(Outcome::cached(&path, &key)?.map(|(o, checked)| {
+        .map(|(path, key)| {
+            Ok(Outcome::cached(path, key)?.map(|(o, checked)| {
                 if !checked {
                     unchecked.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
@@ -352,14 +352,14 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
     let outcomes: Vec<Outcome> = jobs
         .par_iter()
         .zip(&cached)
-        .map(|(job, cached)| -> Result<Outcome, EvalError> {
+        .zip(&caches)
+        .map(|((job, cached), (path, key))| -> Result<Outcome, EvalError> {
             if let Some(o) = cached {
                 return Ok(o.clone());
             }
             let &(t, method, seed) = job;
             let task = &tasks[t];
             let loop_cfg = loop_cfg(t, seed);
-            let (path, key) = cache_of(job);
             let mut env = task.task.env()?;
             let o = if method == Method::TrueModel {
                 Outcome {
@@ -382,7 +382,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
                     post: r.post_error_median(),
                 }
             };
-            o.store(&path, &key)?;
+            o.store(path, key)?;
             progress(&format!(
                 "{} {} seed {}: return {:.1}",
                 task.label(),
