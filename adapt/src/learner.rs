@@ -477,24 +477,25 @@ impl Learner {
                 .collect(),
         );
         let psi: Vec<(String, Tensor<f32>)> = match &self.psi {
-            Some((psi, adam)) => psi
+            Some((psi, _)) => psi
                 .names
                 .iter()
                 .zip(psi.values())
                 .map(|(n, v)| (format!("psi/{n}"), v))
-                .chain(adam_moments("adam_psi", adam, psi))
                 .collect(),
             None => vec![],
         };
         let mut ck = Checkpoint::new(&named)
-            .with_tensors(adam_moments("adam", &self.adam, &self.params))
+            .with_adam("adam", &self.adam, &self.params)
             .with_tensors(psi)
-            .with_meta("adam_psi_t", &self.psi.as_ref().map_or(0, |(_, a)| a.t))
             .with_meta("architecture", &self.arch)
             .with_meta("norms", &self.norms)
             .with_meta("rule", &self.rule)
-            .with_meta("adam_t", &self.adam.t)
             .with_meta("config", cfg);
+        ck = match &self.psi {
+            Some((psi, adam)) => ck.with_adam("adam_psi", adam, psi),
+            None => ck.with_meta("adam_psi_t", &0u64),
+        };
         for (k, v) in extra {
             ck = ck.with_meta(k, v);
         }
@@ -518,30 +519,12 @@ impl Learner {
         let net = Net::new(&arch);
         let params = ck.params(&net.param_shapes(), "model/")?;
         let lr = ck.meta::<Config>("config")?.train.lr;
-        let get = |name: String| {
-            ck.tensor(&name)
-                .map(|t| t.to_vec())
-                .ok_or_else(|| CheckpointError::Missing {
-                    path: path.to_path_buf(),
-                    name,
-                })
-        };
-        let adam_from = |prefix: &str, t: u64| -> Result<Adam<f32>, CheckpointError> {
-            let mut adam = Adam::new(lr);
-            adam.t = t;
-            if t > 0 {
-                for name in &params.names {
-                    adam.m.push(get(format!("{prefix}/m/{name}"))?);
-                    adam.v.push(get(format!("{prefix}/v/{name}"))?);
-                }
-            }
-            Ok(adam)
-        };
-        let adam = adam_from("adam", ck.meta("adam_t")?)?;
+        let adam = ck.adam("adam", lr, &params)?;
         let rule: RuleConfig = ck.meta("rule")?;
         let psi = if rule.kind == RuleKind::Gbac && rule.learn_step_sizes {
             let psi = ck.params(&net.param_shapes(), "psi/")?;
-            Some((psi, adam_from("adam_psi", ck.meta("adam_psi_t")?)?))
+            let adam = ck.adam("adam_psi", lr, &psi)?;
+            Some((psi, adam))
         } else {
             None
         };
@@ -556,23 +539,6 @@ impl Learner {
         };
         Ok((learner, ck))
     }
-}
-
-/// Adam's moments as `{prefix}/m/{name}` and `{prefix}/v/{name}` tensors (none before its first
-/// step), as `Learner::load` reads them back.
-fn adam_moments(prefix: &str, adam: &Adam<f32>, params: &Params<f32>) -> Vec<(String, Tensor<f32>)> {
-    params
-        .names
-        .iter()
-        .zip(&params.vars)
-        .zip(adam.m.iter().zip(&adam.v))
-        .flat_map(|((n, p), (m, v))| {
-            [
-                (format!("{prefix}/m/{n}"), Tensor::from_vec(m.clone(), p.shape())),
-                (format!("{prefix}/v/{n}"), Tensor::from_vec(v.clone(), p.shape())),
-            ]
-        })
-        .collect()
 }
 
 /// ψ initialized to α everywhere.

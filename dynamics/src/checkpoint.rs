@@ -13,6 +13,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use crate::nn::Params;
+use crate::optim::Adam;
 use crate::tensor::{Shape, Tensor};
 use crate::Float;
 
@@ -126,6 +127,51 @@ impl<T: Float> Checkpoint<T> {
             key: key.into(),
             message,
         }
+    }
+
+    /// Adds Adam's step count (`{prefix}_t`) and moments (`{prefix}/m/{name}`, `{prefix}/v/{name}`,
+    /// none before its first step) for `params`, so that a resumed run continues the same steps.
+    pub fn with_adam(self, prefix: &str, adam: &Adam<T>, params: &Params<T>) -> Self {
+        let moments: Vec<(String, Tensor<T>)> = params
+            .names
+            .iter()
+            .zip(&params.vars)
+            .zip(adam.m.iter().zip(&adam.v))
+            .flat_map(|((n, p), (m, v))| {
+                [
+                    (format!("{prefix}/m/{n}"), Tensor::from_vec(m.clone(), p.shape())),
+                    (format!("{prefix}/v/{n}"), Tensor::from_vec(v.clone(), p.shape())),
+                ]
+            })
+            .collect();
+        self.with_tensors(moments).with_meta(&format!("{prefix}_t"), &adam.t)
+    }
+
+    /// The Adam state [`Checkpoint::with_adam`] stored for `params`, with learning rate `lr`.
+    pub fn adam(&self, prefix: &str, lr: T, params: &Params<T>) -> Result<Adam<T>, CheckpointError> {
+        let mut adam = Adam::new(lr);
+        adam.t = self.meta(&format!("{prefix}_t"))?;
+        if adam.t > 0 {
+            for (name, p) in params.names.iter().zip(&params.vars) {
+                for (which, into) in [("m", &mut adam.m), ("v", &mut adam.v)] {
+                    let key = format!("{prefix}/{which}/{name}");
+                    let t = self.tensor(&key).ok_or_else(|| CheckpointError::Missing {
+                        path: self.path.clone(),
+                        name: key.clone(),
+                    })?;
+                    if t.shape() != p.shape() {
+                        return Err(CheckpointError::Shape {
+                            path: self.path.clone(),
+                            name: key,
+                            expected: vec![p.shape().0, p.shape().1],
+                            found: vec![t.shape().0, t.shape().1],
+                        });
+                    }
+                    into.push(t.to_vec());
+                }
+            }
+        }
+        Ok(adam)
     }
 
     pub fn tensor(&self, name: &str) -> Option<&Tensor<T>> {
