@@ -2,11 +2,13 @@
 //! `mujoco` is the only module that touches MuJoCo's API; `env` builds GrBAL's worlds on it;
 //! `perturb`, `suite` and `task` are perturbations, schedules and tasks as data (`task`: a user's,
 //! from TOML); `rollout` runs the true model in parallel for planners; `render` draws snapshots with
-//! MuJoCo's renderer (offscreen EGL) and lists their geoms for 3-D viewers.
+//! MuJoCo's renderer (offscreen EGL) and lists their geoms for 3-D viewers; `reach` is the planar
+//! reaching domain of meta-imitation.
 
 pub mod env;
 pub mod mujoco;
 pub mod perturb;
+pub mod reach;
 pub mod render;
 pub mod reward;
 pub mod rollout;

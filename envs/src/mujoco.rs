@@ -94,6 +94,7 @@ pub enum Obj {
     Hfield,
     Key,
     Camera,
+    Site,
 }
 
 impl Obj {
@@ -106,6 +107,7 @@ impl Obj {
             Obj::Hfield => ObjBase::mjOBJ_HFIELD,
             Obj::Key => ObjBase::mjOBJ_KEY,
             Obj::Camera => ObjBase::mjOBJ_CAMERA,
+            Obj::Site => ObjBase::mjOBJ_SITE,
         }
     }
 
@@ -118,6 +120,7 @@ impl Obj {
             Obj::Hfield => "height field",
             Obj::Key => "keyframe",
             Obj::Camera => "camera",
+            Obj::Site => "site",
         }
     }
 }
@@ -259,6 +262,11 @@ impl Sim {
 
     pub fn qvel_mut(&mut self) -> &mut [f64] {
         self.data.qvel_mut()
+    }
+
+    /// A site's position (world frame), current after a step or [`Sim::refresh`].
+    pub fn site_xpos(&self, site: usize) -> [f64; 3] {
+        self.data.site_xpos()[site]
     }
 
     pub fn ctrl(&self) -> &[f64] {
