@@ -185,6 +185,11 @@ impl Reach {
         [q[0], q[1], v[0], v[1]]
     }
 
+    /// The simulation, for the renderer.
+    pub(crate) fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
     /// Puts the arm in `state` (from [`Reach::state`]); the targets stay.
     pub fn set_state(&mut self, state: [f64; 4]) {
         self.sim.qpos_mut().copy_from_slice(&state[..2]);

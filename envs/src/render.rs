@@ -5,6 +5,7 @@
 use crate::env::{Env, EnvError, EnvKind, EnvState};
 use crate::mujoco::{MujocoError, Obj};
 use crate::perturb::Perturbation;
+use crate::reach::{Layout, Reach};
 use mujoco_rs::mujoco_c::_mjtGeomBase as GeomType;
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::{MjRenderer, RendererError};
@@ -16,8 +17,8 @@ pub const EGL_PACKAGES: &str = "libegl1 libegl-mesa0 libgl1-mesa-dri";
 pub enum RenderError {
     #[error("rendering needs EGL, which found no usable device ({0}); on Debian: apt-get install {EGL_PACKAGES}")]
     NoEgl(String),
-    #[error("render {env}: {message}")]
-    Render { env: EnvKind, message: String },
+    #[error("render {what}: {message}")]
+    Render { what: String, message: String },
     #[error("{env} has no camera named '{name}' (camera: auto, free or a camera of the MJCF)")]
     NoCamera { env: EnvKind, name: String },
     #[error(transparent)]
@@ -121,13 +122,13 @@ impl Renderer {
         let fail = |e: RendererError| match e {
             RendererError::GlutinError(g) => RenderError::NoEgl(g.to_string()),
             other => RenderError::Render {
-                env: kind,
+                what: kind.to_string(),
                 message: other.to_string(),
             },
         };
         if options.width == 0 || options.height == 0 {
             return Err(RenderError::Render {
-                env: kind,
+                what: kind.to_string(),
                 message: format!("a {}×{} picture", options.width, options.height),
             });
         }
@@ -190,7 +191,7 @@ impl Renderer {
     pub fn render(&mut self, s: &Snapshot) -> Result<&[u8], RenderError> {
         let kind = self.replay.env.kind();
         let fail = |e: RendererError| RenderError::Render {
-            env: kind,
+            what: kind.to_string(),
             message: e.to_string(),
         };
         let edited = self.replay.show(s)?;
@@ -321,5 +322,55 @@ impl Scene {
             });
         }
         Ok(out)
+    }
+}
+
+/// The reaching domain's camera: the straight-down view (MJCF camera `top`) that vision policies
+/// see, at their image size. It draws a copy of the arm, so the arm being controlled is untouched.
+pub struct ReachCamera {
+    reach: Reach,
+    gl: MjRenderer,
+}
+
+impl ReachCamera {
+    pub fn new(width: usize, height: usize) -> Result<Self, RenderError> {
+        let fail = |e: RendererError| match e {
+            RendererError::GlutinError(g) => RenderError::NoEgl(g.to_string()),
+            other => RenderError::Render {
+                what: "reach".into(),
+                message: other.to_string(),
+            },
+        };
+        let mut reach = Reach::new()?;
+        let sim = reach.sim_mut();
+        sim.ensure_offscreen(width, height);
+        sim.cheap_visuals(false);
+        let camera = MjvCamera::new_fixed(sim.id(Obj::Camera, "top")?);
+        let gl = MjRenderer::builder()
+            .width(width as u32)
+            .height(height as u32)
+            .rgb(true)
+            .depth(false)
+            .camera(camera)
+            .build(sim.data_mut().model())
+            .map_err(fail)?;
+        Ok(Self { reach, gl })
+    }
+
+    /// The picture of the arm in `state` (joint angles and speeds) among `layout`'s targets:
+    /// RGB, row-major from the top-left, width × height × 3 bytes.
+    pub fn render(&mut self, layout: &Layout, state: [f64; 4]) -> Result<&[u8], RenderError> {
+        let fail = |e: RendererError| RenderError::Render {
+            what: "reach".into(),
+            message: e.to_string(),
+        };
+        if self.reach.layout() != layout {
+            self.reach.reset(layout);
+        }
+        self.reach.set_state(state);
+        let data = self.reach.sim_mut().data_mut();
+        self.gl.sync_data(data).map_err(fail)?;
+        self.gl.render().map_err(fail)?;
+        Ok(self.gl.rgb_flat().expect("RGB rendering is on"))
     }
 }

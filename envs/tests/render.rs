@@ -165,3 +165,33 @@ fn scene_geoms_follow_the_state_and_show_the_terrain() {
         "the steep slope's elevations are in the scene"
     );
 }
+
+#[test]
+fn the_reach_camera_sees_the_targets_in_their_colours_and_the_arm_move() {
+    use envs::reach::Layout;
+    use envs::render::ReachCamera;
+    let mut cam = match ReachCamera::new(80, 64) {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    };
+    let layout = Layout {
+        targets: [[0.2, 0.0], [0.0, 0.2], [-0.15, -0.1]],
+        colors: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        qpos: [0.0, 0.0],
+    };
+    let a = cam.render(&layout, [-1.5, 0.5, 0.0, 0.0]).unwrap().to_vec();
+    assert_eq!(a.len(), 80 * 64 * 3);
+    // The pixel where each target is drawn has that target's colour as its strongest channel.
+    // Camera `top`: x to the right, y up, the arena's centre in the middle of the picture.
+    for (t, channel) in layout.targets.iter().zip([0, 1, 2]) {
+        let half_width = 0.62 * (52f64.to_radians() / 2.0).tan() * 80.0 / 64.0;
+        let px = ((t[0] / half_width + 1.0) / 2.0 * 80.0) as usize;
+        let py = ((1.0 - t[1] / (half_width * 64.0 / 80.0)) / 2.0 * 64.0) as usize;
+        let rgb = &a[(py * 80 + px) * 3..(py * 80 + px) * 3 + 3];
+        let strongest = (0..3).max_by_key(|&c| rgb[c]).unwrap();
+        assert_eq!(strongest, channel, "target {t:?} at pixel ({px}, {py}) is {rgb:?}");
+    }
+    let b = cam.render(&layout, [1.5, -0.5, 0.0, 0.0]).unwrap().to_vec();
+    let changed = a.chunks(3).zip(b.chunks(3)).filter(|(p, q)| p != q).count();
+    assert!(changed > 20, "moving the arm changes {changed} pixels");
+}
