@@ -5,6 +5,7 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+mod imitation;
 mod plots;
 mod run;
 mod runlog;
@@ -28,11 +29,64 @@ struct Cli {
     command: Command,
 }
 
+/// Which experiment: a preset or a config file, and its folder.
+#[derive(Args)]
+struct ImitateArgs {
+    /// quick (minutes here) or standard.
+    #[arg(long, default_value = "quick")]
+    preset: String,
+    /// A TOML config instead of a preset (the keys of configs/imitate/quick.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The experiment folder: datasets, checkpoints and results are cached there.
+    #[arg(long, default_value = "runs/imitate-reach")]
+    out: PathBuf,
+}
+
+#[derive(Subcommand)]
+enum Imitate {
+    /// Generate (or reuse) the expert demonstrations of the training and held-out tasks.
+    Demos {
+        #[command(flatten)]
+        args: ImitateArgs,
+    },
+    /// Meta-train one method on the first --size training tasks (resumes a killed run).
+    Train {
+        #[command(flatten)]
+        args: ImitateArgs,
+        /// mil, mil-no-bt, contextual, lstm or lstm-attention.
+        #[arg(long, default_value = "mil")]
+        method: imitate::policy::Method,
+        /// Meta-training tasks (default: all of the dataset's).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        size: Option<u64>,
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Success rates on held-out tasks for every method, dataset size and shot count.
+    Eval {
+        #[command(flatten)]
+        args: ImitateArgs,
+        /// The domain (only reach so far).
+        #[arg(long, default_value = "reach", value_parser = ["reach"])]
+        domain: String,
+        /// Comma-separated methods instead of the config's.
+        #[arg(long, value_delimiter = ',')]
+        methods: Option<Vec<imitate::policy::Method>>,
+        /// One JSON line with every row; no progress output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Measure a workload (one JSON line with --json).
     #[command(subcommand)]
     Bench(Bench),
+    /// Meta-imitation learning (one-shot reaching): demonstrations, training, evaluation.
+    #[command(subcommand)]
+    Imitate(Imitate),
     /// Meta-train a model (Algorithm 6) into a run folder; --resume continues a killed run.
     Train {
         /// quick (minutes here) or paper (thesis table B.1.5).
@@ -658,6 +712,30 @@ fn main() -> Result<()> {
                 json,
             )?;
         }
+        Command::Imitate(Imitate::Demos { args }) => imitation::demos(
+            &imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?,
+            false,
+        )?,
+        Command::Imitate(Imitate::Train {
+            args,
+            method,
+            size,
+            quiet,
+        }) => imitation::train(
+            &imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?,
+            method,
+            size.map(|s| s as usize),
+            quiet,
+        )?,
+        Command::Imitate(Imitate::Eval {
+            args,
+            domain: _,
+            methods,
+            json,
+        }) => imitation::eval(
+            &imitation::open(&args.preset, args.config.as_deref(), methods, &args.out)?,
+            json,
+        )?,
         Command::Tasks { json } => {
             if json {
                 let tasks: Vec<_> = envs::suite::test_tasks()

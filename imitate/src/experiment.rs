@@ -1,0 +1,325 @@
+//! The experiment of thesis Figure 25 as a config: datasets, every method trained at every
+//! meta-training dataset size, one-shot and k-shot success on held-out tasks. Everything it makes
+//! is cached in its folder (datasets, checkpoints, result rows), so a killed run re-run with the
+//! same config continues where it stopped and a finished one prints its table at once.
+
+use crate::demos::{Dataset, DemoError, Recipe};
+use crate::domain::Split;
+use crate::expert::ExpertConfig;
+use crate::policy::{Method, PolicyConfig};
+use crate::train::{self, Policy, TrainConfig, TrainError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const QUICK: &str = include_str!("../../configs/imitate/quick.toml");
+pub const STANDARD: &str = include_str!("../../configs/imitate/standard.toml");
+
+/// Where the demonstrations come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Meta-training tasks of the largest dataset (smaller sizes are its first tasks).
+    pub train_tasks: usize,
+    pub demos_per_task: usize,
+    /// Held-out tasks and the demonstrations each offers (the first k are a k-shot's).
+    pub test_tasks: usize,
+    pub test_demos: usize,
+    pub seed: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Meta-training dataset sizes, in tasks.
+    pub sizes: Vec<usize>,
+    pub methods: Vec<Method>,
+    pub shots: Vec<usize>,
+    /// Trials per test task.
+    pub trials: usize,
+    pub seed: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImitateConfig {
+    pub domain: String,
+    pub data: DataConfig,
+    pub expert: ExpertConfig,
+    pub policy: PolicyConfig,
+    pub train: TrainConfig,
+    pub eval: EvalConfig,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("{source_name}: {message}")]
+    Config { source_name: String, message: String },
+    #[error("unknown preset '{0}' (expected quick or standard)")]
+    Preset(String),
+    #[error(transparent)]
+    Demo(#[from] DemoError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Mujoco(#[from] envs::mujoco::MujocoError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+impl ImitateConfig {
+    pub fn preset(name: &str) -> Result<Self, ExperimentError> {
+        match name {
+            "quick" => Self::from_toml(QUICK, "preset quick"),
+            "standard" => Self::from_toml(STANDARD, "preset standard"),
+            other => Err(ExperimentError::Preset(other.into())),
+        }
+    }
+
+    /// Parses and checks a config; `source_name` (a path or preset) goes into every error.
+    pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ExperimentError> {
+        let error = |message: String| ExperimentError::Config {
+            source_name: source_name.into(),
+            message,
+        };
+        let c: Self = toml::from_str(text).map_err(|e| error(e.message().to_string()))?;
+        if c.domain != crate::demos::DOMAIN {
+            return Err(error(format!("domain '{}' is not known (expected 'reach')", c.domain)));
+        }
+        let checks: [(&str, bool); 8] = [
+            ("data.demos_per_task must be at least 2", c.data.demos_per_task >= 2),
+            ("data.test_tasks must be at least 1", c.data.test_tasks >= 1),
+            ("train.iterations must be at least 1", c.train.iterations >= 1),
+            ("train.meta_batch must be at least 1", c.train.meta_batch >= 1),
+            ("eval.trials must be at least 1", c.eval.trials >= 1),
+            (
+                "every eval.sizes entry must be between 1 and data.train_tasks",
+                !c.eval.sizes.is_empty() && c.eval.sizes.iter().all(|&s| s >= 1 && s <= c.data.train_tasks),
+            ),
+            (
+                "every eval.shots entry must be between 1 and data.test_demos",
+                !c.eval.shots.is_empty() && c.eval.shots.iter().all(|&s| s >= 1 && s <= c.data.test_demos),
+            ),
+            (
+                "train.lr, policy.inner_lr and expert.noise must be finite and non-negative",
+                [c.train.lr, c.policy.inner_lr, c.expert.noise]
+                    .iter()
+                    .all(|x| x.is_finite() && *x >= 0.0),
+            ),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((message, _)) => Err(error(message.to_string())),
+            None => Ok(c),
+        }
+    }
+
+    fn recipe(&self, split: Split) -> Recipe {
+        let d = &self.data;
+        let (tasks, demos, seed) = match split {
+            Split::Train => (d.train_tasks, d.demos_per_task, d.seed),
+            Split::Test => (d.test_tasks, d.test_demos, d.seed + 1),
+        };
+        Recipe {
+            split,
+            seed,
+            tasks,
+            demos_per_task: demos,
+            expert: self.expert.clone(),
+        }
+    }
+}
+
+/// One cell of the table (thesis Figure 25).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    pub method: String,
+    pub shots: usize,
+    /// Meta-training demonstrations (tasks × demonstrations per task).
+    pub dataset_size: usize,
+    pub success: f64,
+    pub trials: usize,
+}
+
+/// What the experiment reports as it goes.
+pub enum Progress<'a> {
+    Demos {
+        split: Split,
+        total: usize,
+    },
+    Demo,
+    Training {
+        method: Method,
+        size: usize,
+        iterations: usize,
+    },
+    Iteration(usize, f32),
+    Row(&'a Row),
+}
+
+/// An experiment in a folder.
+pub struct Experiment {
+    pub config: ImitateConfig,
+    pub dir: PathBuf,
+}
+
+impl Experiment {
+    /// The train and test datasets (cached in `DIR/data/`).
+    pub fn datasets(&self, progress: &(dyn Fn(Progress) + Sync)) -> Result<(Dataset, Dataset), ExperimentError> {
+        let dir = self.dir.join("data");
+        std::fs::create_dir_all(&dir).map_err(|source| ExperimentError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        let get = |split: Split, name: &str| -> Result<Dataset, ExperimentError> {
+            let recipe = self.config.recipe(split);
+            progress(Progress::Demos {
+                split,
+                total: recipe.tasks * recipe.demos_per_task,
+            });
+            Ok(Dataset::cached(&dir.join(name), &recipe, |_| progress(Progress::Demo))?)
+        };
+        Ok((
+            get(Split::Train, "train.safetensors")?,
+            get(Split::Test, "test.safetensors")?,
+        ))
+    }
+
+    pub fn checkpoint(&self, method: Method, size: usize) -> PathBuf {
+        self.dir.join("models").join(format!("{method}-{size}.safetensors"))
+    }
+
+    /// `method` meta-trained on the first `size` tasks (cached; resumed if killed).
+    pub fn train(
+        &self,
+        method: Method,
+        size: usize,
+        data: &Dataset,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<Policy, ExperimentError> {
+        let path = self.checkpoint(method, size);
+        std::fs::create_dir_all(path.parent().expect("models dir")).map_err(|source| ExperimentError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        progress(Progress::Training {
+            method,
+            size,
+            iterations: self.config.train.iterations,
+        });
+        let (policy, _) = train::train(
+            method,
+            &self.config.policy,
+            &self.config.train,
+            &data.prefix(size),
+            &path,
+            |i, l| progress(Progress::Iteration(i, l)),
+        )?;
+        Ok(policy)
+    }
+
+    /// Every (method, size, shots) cell, plus the random policy's floor (method "random").
+    pub fn run(&self, progress: &(dyn Fn(Progress) + Sync)) -> Result<Vec<Row>, ExperimentError> {
+        let (train_data, test) = self.datasets(progress)?;
+        let c = &self.config;
+        let trials = test.tasks.len() * c.eval.trials;
+        let rows_dir = self.dir.join("rows");
+        std::fs::create_dir_all(&rows_dir).map_err(|source| ExperimentError::Io {
+            path: rows_dir.clone(),
+            source,
+        })?;
+        let mut rows = Vec::new();
+        let mut cached = |name: String, make: &mut dyn FnMut() -> Result<Row, ExperimentError>| {
+            let path = rows_dir.join(format!("{name}.json"));
+            let row = match std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|s| serde_json::from_str(&s).ok())
+            {
+                Some(row) => row,
+                None => {
+                    let row = make()?;
+                    let text = serde_json::to_string(&row).expect("row serializes");
+                    std::fs::write(&path, text).map_err(|source| ExperimentError::Io { path, source })?;
+                    row
+                }
+            };
+            progress(Progress::Row(&row));
+            rows.push(row);
+            Ok::<_, ExperimentError>(())
+        };
+        cached("random".into(), &mut || {
+            let random = crate::eval::random_success(&test, c.eval.trials, c.eval.seed)?;
+            Ok(Row {
+                method: "random".into(),
+                shots: 0,
+                dataset_size: 0,
+                success: random as f64 / trials as f64,
+                trials,
+            })
+        })?;
+        for &size in &c.eval.sizes {
+            for &method in &c.eval.methods {
+                let mut policy: Option<Policy> = None;
+                for &shots in &c.eval.shots {
+                    cached(format!("{method}-{size}-{shots}"), &mut || {
+                        if policy.is_none() {
+                            policy = Some(self.train(method, size, &train_data, progress)?);
+                        }
+                        let p = policy.as_ref().expect("trained");
+                        let hits = crate::eval::success(p, &test, shots, c.eval.trials, c.eval.seed)?;
+                        Ok(Row {
+                            method: method.name().into(),
+                            shots,
+                            dataset_size: size * c.data.demos_per_task,
+                            success: hits as f64 / trials as f64,
+                            trials,
+                        })
+                    })?;
+                }
+            }
+        }
+        Ok(rows)
+    }
+}
+
+/// Which experiment a cached row belongs to is the folder's business: a changed config needs a
+/// new folder. The config is written there on the first run and compared on every later one.
+pub fn open(config: ImitateConfig, dir: &Path) -> Result<Experiment, ExperimentError> {
+    std::fs::create_dir_all(dir).map_err(|source| ExperimentError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let path = dir.join("config.toml");
+    let text = toml::to_string(&config).expect("config serializes");
+    match std::fs::read_to_string(&path) {
+        Ok(old) if old != text => {
+            return Err(ExperimentError::Config {
+                source_name: path.display().to_string(),
+                message: "this folder holds an experiment with another config; use another --out".into(),
+            })
+        }
+        Ok(_) => {}
+        Err(_) => std::fs::write(&path, text).map_err(|source| ExperimentError::Io { path, source })?,
+    }
+    Ok(Experiment {
+        config,
+        dir: dir.to_path_buf(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_parse_and_bad_values_name_the_field() {
+        for name in ["quick", "standard"] {
+            let c = ImitateConfig::preset(name).unwrap();
+            assert!(c.eval.sizes.iter().all(|&s| s <= c.data.train_tasks));
+        }
+        let bad = QUICK.replace("shots = [1, 5]", "shots = [1, 9]");
+        let e = ImitateConfig::from_toml(&bad, "my.toml").unwrap_err().to_string();
+        assert!(e.starts_with("my.toml: ") && e.contains("eval.shots"), "{e}");
+        let bad = QUICK.replace("meta_batch", "metabatch");
+        let e = ImitateConfig::from_toml(&bad, "my.toml").unwrap_err().to_string();
+        assert!(e.contains("metabatch"), "{e}");
+    }
+}

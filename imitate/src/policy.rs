@@ -1,0 +1,397 @@
+//! The policies: MIL (an MLP meta-trained so that one behavioural-cloning gradient step on a
+//! demonstration adapts it, thesis 7.1) and the baselines that instead read the demonstration as
+//! input — the contextual policy (the demonstration's final observation), an LSTM that encodes
+//! the demonstration, and an LSTM whose steps the policy attends over. All share the same MLP
+//! body; all are trained on the same pairs (a demonstration to learn from, another of the same
+//! task to imitate).
+
+use dynamics::{grad, Axis, Float, Lstm, Params, Tensor, Var};
+use envs::reach::{ACT_DIM, OBS_DIM, T};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// The methods compared.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Meta-imitation learning with the bias transformation.
+    Mil,
+    /// MIL without the bias transformation (the thesis' ablation).
+    MilNoBt,
+    /// An MLP on the observation and the demonstration's final observation.
+    Contextual,
+    /// An MLP on the observation and an LSTM's encoding of the demonstration.
+    Lstm,
+    /// An MLP on the observation and an attention read over the LSTM's demonstration steps.
+    LstmAttention,
+}
+
+impl Method {
+    pub const ALL: [Method; 5] = [
+        Method::Mil,
+        Method::MilNoBt,
+        Method::Contextual,
+        Method::Lstm,
+        Method::LstmAttention,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Mil => "mil",
+            Method::MilNoBt => "mil-no-bt",
+            Method::Contextual => "contextual",
+            Method::Lstm => "lstm",
+            Method::LstmAttention => "lstm-attention",
+        }
+    }
+
+    pub fn is_mil(self) -> bool {
+        matches!(self, Method::Mil | Method::MilNoBt)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
+            let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
+            format!("unknown method '{s}' (expected one of {})", names.join(", "))
+        })
+    }
+}
+
+/// Network sizes and MIL's inner loop (reference values: tianheyu927/mil's reach scripts and
+/// thesis B.2.1, `../shared/reference/meta_learning.md` §6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Hidden layers of the MLP body (thesis: 200 units).
+    pub hidden: Vec<usize>,
+    /// Layer normalization after every hidden layer (the reference code's default).
+    pub layer_norm: bool,
+    /// Bias-transformation size for MIL (thesis: 10).
+    pub bias_transform: usize,
+    /// A separate output layer for the pre-update (inner) loss.
+    pub two_head: bool,
+    /// Inner steps and their size α.
+    pub inner_steps: usize,
+    pub inner_lr: f64,
+    /// The inner gradient is clipped to ±this, element-wise.
+    pub inner_clip: f64,
+    /// The behavioural-cloning loss is mean((m·a − m·â)²).
+    pub loss_multiplier: f64,
+    /// LSTM units of the recurrent baselines (thesis: 512).
+    pub lstm_hidden: usize,
+    /// Size of the LSTM baselines' demonstration encoding.
+    pub context: usize,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![200, 200, 200],
+            layer_norm: true,
+            bias_transform: 10,
+            two_head: false,
+            inner_steps: 1,
+            inner_lr: 0.01,
+            inner_clip: 10.0,
+            loss_multiplier: 1.0,
+            lstm_hidden: 512,
+            context: 64,
+        }
+    }
+}
+
+/// What a demonstration is to a policy: normalized observations (T × OBS) and actions (T × A).
+#[derive(Clone)]
+pub struct Demo<T: Float = f32> {
+    pub obs: Var<T>,
+    pub actions: Var<T>,
+}
+
+/// What the baselines read from the demonstrations before acting (MIL reads nothing: its
+/// adapted parameters are its memory).
+pub enum Context<T: Float = f32> {
+    None,
+    /// Each demonstration's final observation (k × OBS).
+    Final(Var<T>),
+    /// The mean of the demonstrations' encodings (1 × context).
+    Encoding(Var<T>),
+    /// Every demonstration step's encoding (k·T × context), to attend over.
+    Memory(Var<T>),
+}
+
+/// A method's network: the MLP body's layers, then the method's extra parts, in one parameter
+/// list (names say which is which).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Network {
+    pub method: Method,
+    pub config: PolicyConfig,
+}
+
+impl Network {
+    pub fn new(method: Method, config: &PolicyConfig) -> Self {
+        Self {
+            method,
+            config: config.clone(),
+        }
+    }
+
+    fn bias_transform(&self) -> usize {
+        if self.method == Method::Mil {
+            self.config.bias_transform
+        } else {
+            0
+        }
+    }
+
+    fn body_inputs(&self) -> usize {
+        OBS_DIM
+            + self.bias_transform()
+            + match self.method {
+                Method::Mil | Method::MilNoBt => 0,
+                Method::Contextual => OBS_DIM,
+                Method::Lstm | Method::LstmAttention => self.config.context,
+            }
+    }
+
+    fn body_layers(&self) -> Vec<(usize, usize)> {
+        let mut sizes = vec![self.body_inputs()];
+        sizes.extend(&self.config.hidden);
+        sizes.push(ACT_DIM);
+        sizes.windows(2).map(|w| (w[0], w[1])).collect()
+    }
+
+    fn encoder(&self) -> Option<Lstm> {
+        matches!(self.method, Method::Lstm | Method::LstmAttention)
+            .then(|| Lstm::new(OBS_DIM + ACT_DIM, self.config.lstm_hidden, 1, self.config.context))
+    }
+
+    /// Every parameter's name and shape, in the order `forward` reads them.
+    pub fn param_shapes(&self) -> Vec<(String, (usize, usize))> {
+        let mut out = Vec::new();
+        for (i, (a, b)) in self.body_layers().into_iter().enumerate() {
+            out.push((format!("fc.{i}.weight"), (a, b)));
+            out.push((format!("fc.{i}.bias"), (1, b)));
+        }
+        if self.bias_transform() > 0 {
+            out.push(("bias_transform".into(), (1, self.bias_transform())));
+        }
+        if self.method.is_mil() && self.config.two_head {
+            let last = *self.config.hidden.last().unwrap_or(&OBS_DIM);
+            out.push(("head2.weight".into(), (last, ACT_DIM)));
+            out.push(("head2.bias".into(), (1, ACT_DIM)));
+        }
+        if let Some(lstm) = self.encoder() {
+            out.extend(
+                lstm.param_shapes()
+                    .into_iter()
+                    .map(|(n, s)| (format!("encoder.{n}"), s)),
+            );
+        }
+        if self.method == Method::LstmAttention {
+            out.push(("query.weight".into(), (OBS_DIM, self.config.context)));
+        }
+        out
+    }
+
+    /// Glorot weights, zero biases and bias transformation, the LSTM's own init.
+    pub fn init<T: Float>(&self, rng: &mut impl Rng) -> Params<T> {
+        let mut named = Vec::new();
+        for (name, shape) in self.param_shapes() {
+            if name.starts_with("encoder.") {
+                continue;
+            }
+            let value = if name.ends_with("weight") {
+                dynamics::nn::glorot_uniform(rng, shape)
+            } else {
+                Tensor::zeros(shape)
+            };
+            named.push((name, value));
+        }
+        if let Some(lstm) = self.encoder() {
+            let p = lstm.init::<T>(rng);
+            let at = named.len() - usize::from(self.method == Method::LstmAttention);
+            let enc: Vec<_> = p.names.iter().map(|n| format!("encoder.{n}")).zip(p.values()).collect();
+            named.splice(at..at, enc);
+        }
+        Params::new(named)
+    }
+
+    fn n_body(&self) -> usize {
+        2 * self.body_layers().len()
+    }
+
+    /// The MLP body on `x` (rows × body inputs without the bias transformation).
+    fn body<T: Float>(&self, p: &[Var<T>], x: &Var<T>, inner: bool) -> Var<T> {
+        let layers = self.body_layers().len();
+        let mut at = self.n_body();
+        let mut h = if self.bias_transform() > 0 {
+            let bt = p[at].broadcast_to((x.shape().0, self.bias_transform()));
+            at += 1;
+            Var::concat(&[x.clone(), bt], Axis::Cols)
+        } else {
+            x.clone()
+        };
+        for i in 0..layers {
+            let last = i + 1 == layers;
+            let (w, b) = if last && inner && self.method.is_mil() && self.config.two_head {
+                (&p[at], &p[at + 1])
+            } else {
+                (&p[2 * i], &p[2 * i + 1])
+            };
+            h = h.matmul(w).add(b);
+            if !last {
+                if self.config.layer_norm {
+                    h = h.layer_norm(T::c(1e-5));
+                }
+                h = h.relu();
+            }
+        }
+        h
+    }
+
+    fn encoder_params<'a, T: Float>(&self, p: &'a [Var<T>]) -> &'a [Var<T>] {
+        let start = self.n_body();
+        &p[start..start + 4]
+    }
+
+    /// The encoder's output at every step of one demonstration (T × context).
+    fn encode<T: Float>(&self, p: &[Var<T>], demo: &Demo<T>) -> Var<T> {
+        let lstm = self.encoder().expect("an LSTM method");
+        let enc = self.encoder_params(p);
+        let x = Var::concat(&[demo.obs.clone(), demo.actions.clone()], Axis::Cols);
+        let mut state = lstm.zero_state(1);
+        let mut outs = Vec::with_capacity(T);
+        for t in 0..x.shape().0 {
+            let (y, next) = lstm.step(enc, &x.slice(Axis::Rows, t, t + 1), &state);
+            outs.push(y);
+            state = next;
+        }
+        Var::concat(&outs, Axis::Rows)
+    }
+
+    /// What the policy reads from `demos` with parameters `p`.
+    pub fn context<T: Float>(&self, p: &[Var<T>], demos: &[Demo<T>]) -> Context<T> {
+        match self.method {
+            Method::Mil | Method::MilNoBt => Context::None,
+            Method::Contextual => {
+                let finals: Vec<Var<T>> = demos
+                    .iter()
+                    .map(|d| d.obs.slice(Axis::Rows, d.obs.shape().0 - 1, d.obs.shape().0))
+                    .collect();
+                Context::Final(Var::concat(&finals, Axis::Rows))
+            }
+            Method::Lstm => {
+                let encs: Vec<Var<T>> = demos
+                    .iter()
+                    .map(|d| {
+                        let e = self.encode(p, d);
+                        e.slice(Axis::Rows, e.shape().0 - 1, e.shape().0)
+                    })
+                    .collect();
+                Context::Encoding(Var::concat(&encs, Axis::Rows).mean_axis(Axis::Rows))
+            }
+            Method::LstmAttention => {
+                let encs: Vec<Var<T>> = demos.iter().map(|d| self.encode(p, d)).collect();
+                Context::Memory(Var::concat(&encs, Axis::Rows))
+            }
+        }
+    }
+
+    /// Actions (rows × A) for normalized observations `obs` (rows × OBS).
+    pub fn act<T: Float>(&self, p: &[Var<T>], obs: &Var<T>, context: &Context<T>) -> Var<T> {
+        self.act_with(p, obs, context, false)
+    }
+
+    fn act_with<T: Float>(&self, p: &[Var<T>], obs: &Var<T>, context: &Context<T>, inner: bool) -> Var<T> {
+        let rows = obs.shape().0;
+        match context {
+            Context::None => self.body(p, obs, inner),
+            Context::Final(finals) => {
+                // Several demonstrations: the mean of the actions each one suggests.
+                let k = finals.shape().0;
+                let outs: Vec<Var<T>> = (0..k)
+                    .map(|j| {
+                        let c = finals.slice(Axis::Rows, j, j + 1).broadcast_to((rows, OBS_DIM));
+                        self.body(p, &Var::concat(&[obs.clone(), c], Axis::Cols), inner)
+                    })
+                    .collect();
+                outs[1..]
+                    .iter()
+                    .fold(outs[0].clone(), |a, b| a.add(b))
+                    .mul_scalar(T::c(1.0 / k as f64))
+            }
+            Context::Encoding(e) => {
+                let c = e.broadcast_to((rows, self.config.context));
+                self.body(p, &Var::concat(&[obs.clone(), c], Axis::Cols), inner)
+            }
+            Context::Memory(m) => {
+                let q = obs.matmul(p.last().expect("query weight"));
+                let scores = q
+                    .matmul_t(m, false, true)
+                    .mul_scalar(T::c(1.0 / (self.config.context as f64).sqrt()));
+                let read = softmax_rows(&scores).matmul(m);
+                self.body(p, &Var::concat(&[obs.clone(), read], Axis::Cols), inner)
+            }
+        }
+    }
+
+    /// The behavioural-cloning loss on demonstrations: mean((m·â − m·a)²).
+    pub fn loss<T: Float>(&self, p: &[Var<T>], context: &Context<T>, demos: &[Demo<T>], inner: bool) -> Var<T> {
+        let m = self.config.loss_multiplier;
+        let losses: Vec<Var<T>> = demos
+            .iter()
+            .map(|d| self.act_with(p, &d.obs, context, inner).sub(&d.actions).square().mean())
+            .collect();
+        let n = losses.len() as f64;
+        losses[1..]
+            .iter()
+            .fold(losses[0].clone(), |a, b| a.add(b))
+            .mul_scalar(T::c(m * m / n))
+    }
+
+    /// The parameters the policy acts with after seeing `demos`: for MIL, `inner_steps` clipped
+    /// gradient steps on their loss (the gradient averaged over the demonstrations; differentiable
+    /// in `theta` with `create_graph`); the others act with `theta` itself.
+    pub fn adapt<T: Float>(&self, theta: &[Var<T>], demos: &[Demo<T>], create_graph: bool) -> Vec<Var<T>> {
+        if !self.method.is_mil() {
+            return theta.to_vec();
+        }
+        let (alpha, clip) = (T::c(self.config.inner_lr), T::c(self.config.inner_clip));
+        let mut phi = theta.to_vec();
+        for _ in 0..self.config.inner_steps {
+            let g = grad(&self.loss(&phi, &Context::None, demos, true), &phi, create_graph);
+            phi = phi
+                .iter()
+                .zip(&g)
+                .map(|(p, g)| p.sub_scaled(&g.clip(-clip, clip), alpha))
+                .collect();
+        }
+        phi
+    }
+
+    /// The meta-training loss of one task: adapt on (or read) `support`, imitate `query`.
+    pub fn task_loss<T: Float>(&self, theta: &[Var<T>], support: &[Demo<T>], query: &Demo<T>) -> Var<T> {
+        let phi = self.adapt(theta, support, true);
+        let context = self.context(&phi, support);
+        self.loss(&phi, &context, std::slice::from_ref(query), false)
+    }
+}
+
+/// Softmax along each row (the row maximum, held constant, subtracted first for range).
+fn softmax_rows<T: Float>(x: &Var<T>) -> Var<T> {
+    let (rows, cols) = x.shape();
+    let max = Tensor::from_fn((rows, 1), |r, _| {
+        (0..cols).map(|c| x.value().get(r, c)).fold(T::neg_infinity(), T::max)
+    });
+    let e = x.sub(&Var::constant(max)).exp();
+    e.div(&e.sum_axis(Axis::Cols))
+}

@@ -1,0 +1,256 @@
+//! Meta-training: every method on the same pairs of demonstrations of one task (one to adapt on
+//! or read, one to imitate), Adam on the mean over a meta-batch of tasks, the meta-gradient
+//! clipped by value; checkpoints every few hundred iterations, from which a killed run resumes.
+
+use crate::demos::{Dataset, Recipe, DOMAIN};
+use crate::policy::{Demo, Method, Network, PolicyConfig};
+use dynamics::optim::{clip_by_value, Adam};
+use dynamics::{grad, Checkpoint, CheckpointError, Normalizer, Params, Tensor, Var};
+use envs::reach::{ACT_DIM, OBS_DIM, T};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use std::path::Path;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub iterations: usize,
+    /// Tasks per meta-gradient (thesis: 5).
+    pub meta_batch: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// The meta-gradient is clipped to ±this, element-wise (thesis: 20).
+    pub meta_clip: f64,
+    /// Iterations between checkpoints.
+    pub checkpoint_every: usize,
+    /// Train on each demonstration turned by a random angle and mirrored at random (exact
+    /// symmetries of the arm, [`Trajectory::transformed`](crate::expert::Trajectory::transformed)).
+    pub augment: bool,
+    pub seed: u64,
+}
+
+impl TrainConfig {
+    /// Whether a checkpoint made with `other` can continue under these settings: everything but
+    /// the length of the run and how often it is saved must agree.
+    fn same_run(&self, other: &Self) -> bool {
+        let length = |t: &Self| Self {
+            iterations: 0,
+            checkpoint_every: 0,
+            ..t.clone()
+        };
+        length(self) == length(other)
+    }
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            iterations: 2000,
+            meta_batch: 5,
+            lr: 1e-3,
+            meta_clip: 20.0,
+            checkpoint_every: 250,
+            augment: true,
+            seed: 0,
+        }
+    }
+}
+
+/// A trained policy: its network, parameters and the observation normalizer of its data.
+#[derive(Clone, Debug)]
+pub struct Policy {
+    pub network: Network,
+    pub params: Params<f32>,
+    pub normalizer: Normalizer,
+}
+
+impl Policy {
+    /// A demonstration as this policy reads it.
+    pub fn demo(&self, d: &crate::expert::Trajectory) -> Demo {
+        let obs = Tensor::from_vec(d.obs.clone(), (T, OBS_DIM));
+        Demo {
+            obs: Var::constant(self.normalizer.normalize(&obs)),
+            actions: Var::constant(Tensor::from_vec(d.actions.clone(), (T, ACT_DIM))),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{path}: made with other settings ({what} differs); use another --out or delete it")]
+    Mismatch { path: String, what: &'static str },
+    #[error("meta-training needs at least 2 demonstrations per task, the dataset has {0}")]
+    TooFewDemos(usize),
+    #[error("the {method} meta-loss became {loss} at iteration {iteration} (lower train.lr or the inner step)")]
+    Diverged {
+        method: Method,
+        iteration: usize,
+        loss: f32,
+    },
+}
+
+/// The training state a checkpoint holds.
+struct State {
+    policy: Policy,
+    adam: Adam<f32>,
+    iteration: usize,
+    losses: Vec<f32>,
+}
+
+fn save(path: &Path, s: &State, train: &TrainConfig, recipe: &Recipe) -> Result<(), CheckpointError> {
+    let p = &s.policy.params;
+    let named = Params::new(p.names.iter().map(|n| format!("policy/{n}")).zip(p.values()).collect());
+    Checkpoint::new(&named)
+        .with_adam("adam", &s.adam, &s.policy.params)
+        .with_meta("domain", &DOMAIN)
+        .with_meta("network", &s.policy.network)
+        .with_meta("normalizer", &s.policy.normalizer)
+        .with_meta("train", train)
+        .with_meta("data", recipe)
+        .with_meta("iteration", &s.iteration)
+        .with_meta("losses", &s.losses)
+        .save(path)
+}
+
+/// Loads a trained policy (any checkpoint `train` wrote).
+pub fn load(path: &Path) -> Result<Policy, TrainError> {
+    Ok(load_state(path)?.0.policy)
+}
+
+fn load_state(path: &Path) -> Result<(State, TrainConfig, Recipe), TrainError> {
+    let c = Checkpoint::<f32>::load(path)?;
+    let domain: String = c.meta("domain")?;
+    if domain != DOMAIN {
+        return Err(TrainError::Mismatch {
+            path: path.display().to_string(),
+            what: "domain",
+        });
+    }
+    let network: Network = c.meta("network")?;
+    let params = c.params(&network.param_shapes(), "policy/")?;
+    let train: TrainConfig = c.meta("train")?;
+    let adam = c.adam("adam", train.lr as f32, &params)?;
+    let state = State {
+        policy: Policy {
+            network,
+            params,
+            normalizer: c.meta("normalizer")?,
+        },
+        adam,
+        iteration: c.meta("iteration")?,
+        losses: c.meta("losses")?,
+    };
+    Ok((state, train, c.meta("data")?))
+}
+
+/// Meta-trains `method` on `data` into `path` for `train.iterations` in all (resuming from the
+/// checkpoint there if it holds a run of the same settings; returning it if that has finished). `progress(iteration, loss)` is called per step.
+pub fn train(
+    method: Method,
+    config: &PolicyConfig,
+    train: &TrainConfig,
+    data: &Dataset,
+    path: &Path,
+    progress: impl Fn(usize, f32),
+) -> Result<(Policy, Vec<f32>), TrainError> {
+    let k = data.recipe.demos_per_task;
+    if k < 2 {
+        return Err(TrainError::TooFewDemos(k));
+    }
+    let network = Network::new(method, config);
+    let mut state = if path.exists() {
+        let (state, t, recipe) = load_state(path)?;
+        let what = if state.policy.network != network {
+            Some("the network")
+        } else if !t.same_run(train) {
+            Some("the training settings")
+        } else if recipe != data.recipe {
+            Some("the dataset")
+        } else {
+            None
+        };
+        if let Some(what) = what {
+            return Err(TrainError::Mismatch {
+                path: path.display().to_string(),
+                what,
+            });
+        }
+        state
+    } else {
+        let obs: Vec<f32> = data.demos.iter().flat_map(|d| d.obs.iter().copied()).collect();
+        let rows = obs.len() / OBS_DIM;
+        let mut rng = StdRng::seed_from_u64(train.seed);
+        State {
+            policy: Policy {
+                params: network.init(&mut rng),
+                network: network.clone(),
+                normalizer: Normalizer::fit(&Tensor::from_vec(obs, (rows, OBS_DIM))),
+            },
+            adam: Adam::new(train.lr as f32),
+            iteration: 0,
+            losses: vec![],
+        }
+    };
+    let plain: Vec<Demo> = data.demos.iter().map(|d| state.policy.demo(d)).collect();
+    while state.iteration < train.iterations {
+        // Each iteration's draws depend on the seed and the iteration only, so a resumed run
+        // draws what the uninterrupted one would have.
+        let mut rng = StdRng::seed_from_u64(train.seed ^ (state.iteration as u64).wrapping_mul(0x9e37_79b9));
+        let policy = &state.policy;
+        let demo = |i: usize, rng: &mut StdRng| {
+            if train.augment {
+                let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
+                policy.demo(&data.demos[i].transformed(angle, mirror))
+            } else {
+                plain[i].clone()
+            }
+        };
+        let pairs: Vec<(Demo, Demo)> = (0..train.meta_batch)
+            .map(|_| {
+                let t = rng.random_range(0..data.tasks.len());
+                let a = rng.random_range(0..k);
+                let b = (a + rng.random_range(1..k)) % k;
+                (demo(t * k + a, &mut rng), demo(t * k + b, &mut rng))
+            })
+            .collect();
+        let theta = &state.policy.params.vars;
+        let per_task: Vec<(Vec<Tensor<f32>>, f32)> = pairs
+            .par_iter()
+            .map(|(a, b)| {
+                let loss = network.task_loss(theta, std::slice::from_ref(a), b);
+                let g = grad(&loss, theta, false)
+                    .into_iter()
+                    .map(|g| g.value().clone())
+                    .collect();
+                (g, loss.item())
+            })
+            .collect();
+        let loss = per_task.iter().map(|(_, l)| l).sum::<f32>() / pairs.len() as f32;
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged {
+                method,
+                iteration: state.iteration,
+                loss,
+            });
+        }
+        let grads: Vec<Vec<Tensor<f32>>> = per_task.into_iter().map(|(g, _)| g).collect();
+        let mut mean = dynamics::meta::mean_of(&grads);
+        clip_by_value(&mut mean, train.meta_clip as f32);
+        state.adam.step(&mut state.policy.params, &mean);
+        state.losses.push(loss);
+        state.iteration += 1;
+        progress(state.iteration, loss);
+        if state.iteration % train.checkpoint_every.max(1) == 0 || state.iteration == train.iterations {
+            save(path, &state, train, &data.recipe)?;
+        }
+    }
+    if !path.exists() {
+        save(path, &state, train, &data.recipe)?;
+    }
+    Ok((state.policy, state.losses))
+}

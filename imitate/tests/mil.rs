@@ -1,0 +1,288 @@
+//! Meta-imitation: exact meta-gradients (against finite differences in f64, through the clipped
+//! inner step, the bias transformation, layer norm, two heads and the attention baseline),
+//! datasets that refuse the wrong file, training that resumes to the same parameters, and a
+//! trained MIL policy whose adapted loss on a new demonstration is below its unadapted loss.
+
+use dynamics::{grad, Tensor, Var};
+use imitate::demos::{Dataset, Recipe};
+use imitate::domain::Split;
+use imitate::expert::ExpertConfig;
+use imitate::policy::{Context, Demo, Method, Network, PolicyConfig};
+use imitate::train::{train, TrainConfig};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+const ROWS: usize = 4;
+
+fn demo(rng: &mut StdRng) -> Demo<f64> {
+    let obs = Tensor::from_fn((ROWS, envs::reach::OBS_DIM), |_, _| rng.random_range(-1.0..1.0));
+    let act = Tensor::from_fn((ROWS, envs::reach::ACT_DIM), |_, _| rng.random_range(-1.0..1.0));
+    Demo {
+        obs: Var::constant(obs),
+        actions: Var::constant(act),
+    }
+}
+
+fn tiny(method: Method) -> Network {
+    Network::new(
+        method,
+        &PolicyConfig {
+            hidden: vec![5, 4],
+            layer_norm: true,
+            bias_transform: 3,
+            two_head: true,
+            inner_steps: 2,
+            inner_lr: 0.3,
+            inner_clip: 1e6,
+            loss_multiplier: 1.5,
+            lstm_hidden: 3,
+            context: 2,
+        },
+    )
+}
+
+/// The meta-gradient of `task_loss` against central differences of the same loss.
+fn check_meta_gradient(method: Method) {
+    let net = tiny(method);
+    let mut rng = StdRng::seed_from_u64(3);
+    let params = net.init::<f64>(&mut rng);
+    // Nonzero bias transformation and biases, so that their gradients are exercised too.
+    let values: Vec<Tensor<f64>> = params
+        .values()
+        .iter()
+        .map(|v| v.map(|x| x + 0.1 * (x * 37.0).sin() + 0.05))
+        .collect();
+    let params = params.with_values(values);
+    let (support, query) = ([demo(&mut rng), demo(&mut rng)], demo(&mut rng));
+    let loss = |p: &[Var<f64>]| net.task_loss(p, &support, &query);
+    let g = grad(&loss(&params.vars), &params.vars, false);
+    let eps = 1e-6;
+    let mut checked = 0;
+    for (i, v) in params.vars.iter().enumerate() {
+        for j in (0..v.value().len()).step_by(3) {
+            let at = |d: f64| {
+                let values: Vec<Tensor<f64>> = params
+                    .values()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, t)| {
+                        if k == i {
+                            let mut x = t.to_vec();
+                            x[j] += d;
+                            Tensor::from_vec(x, t.shape())
+                        } else {
+                            t
+                        }
+                    })
+                    .collect();
+                loss(&params.with_values(values).vars).item()
+            };
+            let fd = (at(eps) - at(-eps)) / (2.0 * eps);
+            let exact = g[i].value().data()[j];
+            assert!(
+                (fd - exact).abs() <= 1e-5 * (1.0 + fd.abs()),
+                "{method} {}[{j}]: exact {exact}, finite differences {fd}",
+                params.names[i]
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "{checked} entries checked");
+}
+
+#[test]
+fn mil_meta_gradient_is_exact_second_order() {
+    check_meta_gradient(Method::Mil);
+}
+
+#[test]
+fn first_order_would_differ() {
+    // The same loss with the inner gradient detached (FOMAML) gives another gradient: the check
+    // above would catch a silently first-order inner step.
+    let net = tiny(Method::Mil);
+    let mut rng = StdRng::seed_from_u64(4);
+    let params = net.init::<f64>(&mut rng);
+    let (support, query) = ([demo(&mut rng)], demo(&mut rng));
+    let second = grad(&net.task_loss(&params.vars, &support, &query), &params.vars, false);
+    let phi: Vec<Var<f64>> = net
+        .adapt(&params.vars, &support, false)
+        .iter()
+        .map(Var::detach)
+        .collect();
+    let leaves: Vec<Var<f64>> = phi.iter().map(|p| Var::param(p.value().clone())).collect();
+    let first = grad(&net.loss(&leaves, &Context::None, &[query], false), &leaves, false);
+    let diff: f64 = second
+        .iter()
+        .zip(&first)
+        .map(|(a, b)| a.value().zip(b.value(), |x, y| (x - y).abs()).max_abs())
+        .fold(0.0, f64::max);
+    assert!(diff > 1e-4, "second- and first-order meta-gradients agree ({diff})");
+}
+
+#[test]
+fn baselines_gradients_are_exact() {
+    for m in [Method::Contextual, Method::Lstm, Method::LstmAttention, Method::MilNoBt] {
+        check_meta_gradient(m);
+    }
+}
+
+fn small_recipe(tasks: usize) -> Recipe {
+    Recipe {
+        split: Split::Train,
+        seed: 7,
+        tasks,
+        demos_per_task: 3,
+        expert: ExpertConfig {
+            candidates: 60,
+            ..ExpertConfig::default()
+        },
+    }
+}
+
+#[test]
+fn datasets_are_seeded_and_refuse_other_files() {
+    let dir = std::env::temp_dir().join(format!("limber-demos-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("d.safetensors");
+    let recipe = small_recipe(2);
+    let a = Dataset::cached(&path, &recipe, |_| {}).unwrap();
+    let b = Dataset::generate(&recipe, |_| {}).unwrap();
+    assert_eq!(a.demos, b.demos, "the same recipe gives the same demonstrations");
+    for (task, demos) in a.tasks.iter().zip(a.demos.chunks(3)) {
+        for d in demos {
+            let o = &d.obs;
+            let targets = [0, 1, 2].map(|i| [o[6 + 2 * i] as f64, o[7 + 2 * i] as f64]);
+            assert!(
+                envs::reach::reached(&d.tips, targets[task.goal]),
+                "every demonstration reaches"
+            );
+        }
+    }
+    let loaded = Dataset::load(&path).unwrap();
+    assert_eq!(loaded.demos, a.demos);
+    // A policy checkpoint is not a demo file: the message names the file and the field.
+    let net = tiny(Method::Mil);
+    let params = net.init::<f32>(&mut StdRng::seed_from_u64(0));
+    let other = dir.join("other.safetensors");
+    dynamics::Checkpoint::new(&params)
+        .with_meta("domain", &"push")
+        .save(&other)
+        .unwrap();
+    let e = Dataset::load(&other).unwrap_err().to_string();
+    assert!(e.contains("other.safetensors") && e.contains("domain"), "{e}");
+    dynamics::Checkpoint::new(&params)
+        .with_meta("domain", &"reach")
+        .with_meta("horizon", &50)
+        .with_meta("obs_dim", &10)
+        .save(&other)
+        .unwrap();
+    let e = Dataset::load(&other).unwrap_err().to_string();
+    assert!(e.contains("obs_dim") && e.contains("10"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn training_resumes_to_the_same_parameters_and_adaptation_helps() {
+    let dir = std::env::temp_dir().join(format!("limber-mil-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = Dataset::generate(&small_recipe(8), |_| {}).unwrap();
+    let config = PolicyConfig {
+        hidden: vec![64, 64],
+        ..PolicyConfig::default()
+    };
+    let run = |iterations, path: &std::path::Path| {
+        let t = TrainConfig {
+            iterations,
+            checkpoint_every: 20,
+            ..TrainConfig::default()
+        };
+        train(Method::Mil, &config, &t, &data, path, |_, _| {}).unwrap().0
+    };
+    let whole = run(300, &dir.join("whole.safetensors"));
+    let part = dir.join("part.safetensors");
+    run(140, &part);
+    let resumed = run(300, &part);
+    assert_eq!(
+        whole.params.values(),
+        resumed.params.values(),
+        "resumed run = uninterrupted run"
+    );
+    let loaded = imitate::train::load(&part).unwrap();
+    assert_eq!(loaded.params.values(), whole.params.values());
+
+    // Adapted on one demonstration of a task, the policy imitates another demonstration of the
+    // same task better than unadapted (on most tasks, and on average).
+    let net = &whole.network;
+    let (mut better, mut pre, mut post) = (0, 0.0, 0.0);
+    for t in 0..data.tasks.len() {
+        let demos = data.of_task(t);
+        let support = [whole.demo(&demos[0])];
+        let query = [whole.demo(&demos[2])];
+        let phi = net.adapt(&whole.params.vars, &support, false);
+        let before = net.loss(&whole.params.vars, &Context::None, &query, false).item();
+        let after = net.loss(&phi, &Context::None, &query, false).item();
+        better += usize::from(after < before);
+        pre += before;
+        post += after;
+    }
+    assert!(
+        post < pre && better * 2 > data.tasks.len(),
+        "pre {pre}, post {post}, better on {better}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene() {
+    use envs::reach::{Layout, Reach, ACT_DIM, T};
+    use imitate::expert::Trajectory;
+    let mut rng = StdRng::seed_from_u64(11);
+    let layout = Layout::sample(&mut rng, [[1.0, 0.0, 0.0]; 3]);
+    let actions: Vec<[f64; ACT_DIM]> = (0..T)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
+    let run = |layout: &Layout, actions: &[[f64; ACT_DIM]]| {
+        let mut reach = Reach::new().unwrap();
+        reach.reset(layout);
+        let mut t = Trajectory {
+            obs: vec![],
+            actions: vec![],
+            tips: vec![],
+        };
+        for a in actions {
+            t.obs.extend(reach.observation().map(|x| x as f32));
+            t.actions.extend(a.map(|x| x as f32));
+            reach.step(*a).unwrap();
+            t.tips.push(reach.tip());
+        }
+        t
+    };
+    let original = run(&layout, &actions);
+    for (angle, mirror) in [(0.7, false), (-2.0, true), (3.0, true)] {
+        let m = if mirror { -1.0 } else { 1.0 };
+        let (c, s) = (f64::cos(angle), f64::sin(angle));
+        let turn = |p: [f64; 2]| [c * p[0] - s * m * p[1], s * p[0] + c * m * p[1]];
+        let turned_layout = Layout {
+            targets: layout.targets.map(turn),
+            colors: layout.colors,
+            qpos: [m * layout.qpos[0] + angle, m * layout.qpos[1]],
+        };
+        let turned_actions: Vec<_> = actions.iter().map(|a| a.map(|x| m * x)).collect();
+        let simulated = run(&turned_layout, &turned_actions);
+        let predicted = original.transformed(angle, mirror);
+        let worst = simulated
+            .obs
+            .iter()
+            .zip(&predicted.obs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-4,
+            "angle {angle}, mirror {mirror}: observations differ by {worst}"
+        );
+        assert_eq!(simulated.actions, predicted.actions);
+        for (a, b) in simulated.tips.iter().zip(&predicted.tips) {
+            assert!(envs::reach::dist(*a, *b) < 1e-5);
+        }
+    }
+}

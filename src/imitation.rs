@@ -1,0 +1,248 @@
+//! `limber imitate demos | train | eval`: the meta-imitation experiment in a folder, with
+//! progress bars on a terminal, the table as Markdown and JSON, and the success curves (thesis
+//! Figure 25) as PNG and SVG.
+
+use crate::plots::{self, err};
+use anyhow::{Context, Result};
+use imitate::experiment::{self, Experiment, ImitateConfig, Progress, Row};
+use imitate::policy::Method;
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// The experiment a preset or file describes, opened in `out`.
+pub fn open(preset: &str, file: Option<&Path>, methods: Option<Vec<Method>>, out: &Path) -> Result<Experiment> {
+    let mut config = match file {
+        Some(f) => ImitateConfig::from_toml(
+            &std::fs::read_to_string(f).with_context(|| format!("read {}", f.display()))?,
+            &f.display().to_string(),
+        )?,
+        None => ImitateConfig::preset(preset)?,
+    };
+    if let Some(m) = methods {
+        config.eval.methods = m;
+    }
+    Ok(experiment::open(config, out)?)
+}
+
+/// A progress reporter: one bar per phase on a terminal, nothing with `quiet`.
+fn reporter(quiet: bool) -> impl Fn(Progress) + Sync {
+    let bar = Mutex::new(None::<ProgressBar>);
+    move |p: Progress| {
+        if quiet {
+            return;
+        }
+        let mut guard = bar.lock().expect("progress bar");
+        let start = |len: usize, msg: String| {
+            let b = ProgressBar::new(len as u64);
+            b.set_style(
+                ProgressStyle::with_template("{msg:34} {bar:30} {pos}/{len} {elapsed} (ETA {eta})")
+                    .expect("valid template"),
+            );
+            b.set_message(msg);
+            b
+        };
+        match p {
+            Progress::Demos { split, total } => {
+                *guard = Some(start(total, format!("demonstrations ({split:?})").to_lowercase()))
+            }
+            Progress::Demo => guard.iter().for_each(|b| b.inc(1)),
+            Progress::Training {
+                method,
+                size,
+                iterations,
+            } => *guard = Some(start(iterations, format!("training {method} on {size} tasks"))),
+            Progress::Iteration(i, _) => guard.iter().for_each(|b| b.set_position(i as u64)),
+            Progress::Row(row) => {
+                if let Some(b) = guard.take() {
+                    b.finish_and_clear();
+                }
+                eprintln!(
+                    "{} {}-shot, {} demonstrations: {:.1}% of {}",
+                    row.method,
+                    row.shots,
+                    row.dataset_size,
+                    100.0 * row.success,
+                    row.trials
+                );
+            }
+        }
+    }
+}
+
+pub fn demos(exp: &Experiment, quiet: bool) -> Result<()> {
+    let (train, test) = exp.datasets(&reporter(quiet))?;
+    for (name, d) in [("train", &train), ("test", &test)] {
+        println!(
+            "{}: {} tasks x {} demonstrations ({} expert attempts redrawn) in {}",
+            name,
+            d.tasks.len(),
+            d.recipe.demos_per_task,
+            d.retries,
+            exp.dir.join("data").join(format!("{name}.safetensors")).display()
+        );
+    }
+    Ok(())
+}
+
+pub fn train(exp: &Experiment, method: Method, size: Option<usize>, quiet: bool) -> Result<()> {
+    let report = reporter(quiet);
+    let (data, _) = exp.datasets(&report)?;
+    let size = size.unwrap_or(exp.config.data.train_tasks);
+    anyhow::ensure!(
+        (1..=data.tasks.len()).contains(&size),
+        "--size {size}: the dataset has {} tasks",
+        data.tasks.len()
+    );
+    exp.train(method, size, &data, &report)?;
+    println!("{}", exp.checkpoint(method, size).display());
+    Ok(())
+}
+
+pub fn eval(exp: &Experiment, json: bool) -> Result<()> {
+    let rows = exp.run(&reporter(json))?;
+    let md = markdown(&rows);
+    std::fs::write(exp.dir.join("eval.md"), &md)?;
+    let table = serde_json::json!({ "rows": rows });
+    std::fs::write(exp.dir.join("eval.json"), serde_json::to_string_pretty(&table)?)?;
+    let charts = chart(&exp.dir, &rows)?;
+    if json {
+        println!("{table}");
+    } else {
+        print!("{md}");
+        for c in charts {
+            println!("wrote {}", c.display());
+        }
+    }
+    Ok(())
+}
+
+/// Success (%) per method and shots (rows) and dataset size (columns).
+fn markdown(rows: &[Row]) -> String {
+    let mut sizes: Vec<usize> = rows.iter().filter(|r| r.shots > 0).map(|r| r.dataset_size).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    let mut out = String::from("| method | shots |");
+    for s in &sizes {
+        out += &format!(" {s} demos |");
+    }
+    out += "\n|---|---|";
+    out += &"---|".repeat(sizes.len());
+    out += "\n";
+    let mut keys: Vec<(String, usize)> = vec![];
+    for r in rows.iter().filter(|r| r.shots > 0) {
+        if !keys.contains(&(r.method.clone(), r.shots)) {
+            keys.push((r.method.clone(), r.shots));
+        }
+    }
+    for (m, k) in keys {
+        out += &format!("| {m} | {k} |");
+        for s in &sizes {
+            match rows
+                .iter()
+                .find(|r| r.method == m && r.shots == k && r.dataset_size == *s)
+            {
+                Some(r) => out += &format!(" {:.1}% |", 100.0 * r.success),
+                None => out += " — |",
+            }
+        }
+        out += "\n";
+    }
+    if let Some(r) = rows.iter().find(|r| r.method == "random") {
+        out += &format!(
+            "\nRandom torques (the floor): {:.1}% of {} trials.\n",
+            100.0 * r.success,
+            r.trials
+        );
+    }
+    out
+}
+
+const COLORS: [RGBColor; 5] = [
+    RGBColor(40, 110, 190),
+    RGBColor(120, 170, 230),
+    RGBColor(200, 80, 60),
+    RGBColor(40, 150, 90),
+    RGBColor(150, 60, 160),
+];
+
+/// `eval_imitation.{png,svg}`: success against dataset size per method, one panel per shot count,
+/// the random policy as a dashed line.
+fn chart(dir: &Path, rows: &[Row]) -> Result<Vec<PathBuf>> {
+    plots::register_font();
+    let (png, svg) = (dir.join("eval_imitation.png"), dir.join("eval_imitation.svg"));
+    let mut shots: Vec<usize> = rows.iter().filter(|r| r.shots > 0).map(|r| r.shots).collect();
+    shots.sort_unstable();
+    shots.dedup();
+    let size = (560 * shots.len().max(1) as u32, 420);
+    plots::png_and_svg!(png, svg, size, |area| draw(&area, rows, &shots));
+    Ok(vec![png, svg])
+}
+
+fn draw<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    rows: &[Row],
+    shots: &[usize],
+) -> Result<()> {
+    area.fill(&WHITE).map_err(err)?;
+    let max_size = rows.iter().map(|r| r.dataset_size).max().unwrap_or(1) as f64;
+    let random = rows.iter().find(|r| r.method == "random").map(|r| 100.0 * r.success);
+    for (panel, &k) in area.split_evenly((1, shots.len().max(1))).iter().zip(shots) {
+        let mut chart = ChartBuilder::on(panel)
+            .caption(format!("{k}-shot success on held-out tasks"), ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d((0.0..max_size * 1.05).log_scale(), 0.0..100.0)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("meta-training demonstrations")
+            .y_desc("success (%)")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(err)?;
+        let methods: Vec<String> = Method::ALL.iter().map(|m| m.name().to_string()).collect();
+        for (i, m) in methods.iter().enumerate() {
+            let mut pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| &r.method == m && r.shots == k)
+                .map(|r| (r.dataset_size as f64, 100.0 * r.success))
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let c = COLORS[i % COLORS.len()];
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                .map_err(err)?
+                .label(m.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                .map_err(err)?;
+        }
+        if let Some(r) = random {
+            let lo = rows
+                .iter()
+                .map(|r| r.dataset_size)
+                .filter(|&s| s > 0)
+                .min()
+                .unwrap_or(1) as f64;
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(lo, r), (max_size, r)],
+                    6,
+                    4,
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(err)?
+                .label("random torques")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
+        }
+        plots::legend(&mut chart)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,150 @@
+//! `limber imitate` as a user runs it: the whole experiment on a tiny config, its JSON line, the
+//! table and the chart, a cached re-run, and one-line errors for a bad config or demo file.
+
+use std::process::Command;
+
+fn limber(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
+        .args(args)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("run limber");
+    (
+        out.status.success(),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("limber-imitate-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The quick preset, shrunk to seconds (each `key = ...` line replaced).
+fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let tiny = [
+        ("train_tasks", "4"),
+        ("demos_per_task", "2"),
+        ("test_tasks", "3"),
+        ("test_demos", "2"),
+        ("candidates", "40"),
+        ("iterations", "30"),
+        ("lstm_hidden", "16"),
+        ("sizes", "[2, 4]"),
+        ("shots", "[1, 2]"),
+        ("trials", "2"),
+    ];
+    let text: Vec<String> = include_str!("../configs/imitate/quick.toml")
+        .lines()
+        .map(
+            |line| match tiny.iter().find(|(k, _)| line.starts_with(&format!("{k} ="))) {
+                Some((k, v)) => format!("{k} = {v}"),
+                None => line.to_string(),
+            },
+        )
+        .collect();
+    let path = dir.join("tiny.toml");
+    std::fs::write(&path, text.join("\n")).unwrap();
+    path
+}
+
+#[test]
+fn eval_prints_one_json_line_and_writes_table_and_chart() {
+    let dir = temp("eval");
+    let config = tiny_config(&dir);
+    let out = dir.join("exp");
+    let args = [
+        "imitate",
+        "eval",
+        "--domain",
+        "reach",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    let (ok, stdout, stderr) = limber(&args);
+    assert!(ok, "{stderr}");
+    assert_eq!(stdout.lines().count(), 1, "one JSON line: {stdout}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    // random + 2 sizes × 5 methods × 2 shot counts.
+    assert_eq!(rows.len(), 1 + 2 * 5 * 2, "{stdout}");
+    for r in rows {
+        for f in ["method", "shots", "dataset_size", "success", "trials"] {
+            assert!(!r[f].is_null(), "row lacks {f}: {r}");
+        }
+        assert_eq!(r["trials"], 6);
+        let s = r["success"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&s));
+    }
+    assert!(rows
+        .iter()
+        .any(|r| r["method"] == "mil" && r["dataset_size"] == 8 && r["shots"] == 2));
+    for f in [
+        "eval.md",
+        "eval.json",
+        "eval_imitation.png",
+        "eval_imitation.svg",
+        "data/train.safetensors",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    // A second run reuses everything: the same line.
+    let (ok, again, _) = limber(&args);
+    assert!(ok);
+    assert_eq!(again, stdout);
+
+    // A finished experiment's folder refuses another config.
+    let other = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("trials = 2", "trials = 3");
+    std::fs::write(&config, other).unwrap();
+    let (ok, _, stderr) = limber(&args);
+    assert!(
+        !ok && stderr.lines().count() == 1 && stderr.contains("another config"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_bad_config_or_demo_file_is_one_line_naming_it() {
+    let dir = temp("bad");
+    let config = tiny_config(&dir);
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("meta_batch", "metabatch");
+    std::fs::write(&config, text).unwrap();
+    let (ok, _, stderr) = limber(&[
+        "imitate",
+        "demos",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!ok && stderr.lines().count() == 1, "{stderr}");
+    assert!(stderr.contains("tiny.toml") && stderr.contains("metabatch"), "{stderr}");
+
+    // A file that is not a demo file where the training set should be.
+    let config = tiny_config(&dir);
+    let out = dir.join("exp");
+    std::fs::create_dir_all(out.join("data")).unwrap();
+    std::fs::write(out.join("data/train.safetensors"), b"not safetensors").unwrap();
+    let (ok, _, stderr) = limber(&[
+        "imitate",
+        "demos",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && stderr.lines().count() == 1, "{stderr}");
+    assert!(stderr.contains("train.safetensors"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
