@@ -3,7 +3,7 @@
 //! a convolution is im2col followed by one GEMM. Images are NHWC rows: one image per row, its
 //! columns `(h · W + w) · C + c`.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use crate::ops::Gather;
 use crate::var::Var;
@@ -32,8 +32,24 @@ impl Conv2d {
         self.kernel.0 * self.kernel.1 * self.channels
     }
 
-    /// im2col of `images` images: output row `(n · OH + oh) · OW + ow` holds that position's patch.
+    /// im2col of `images` images (cached: a policy convolves the same shapes at every step).
     pub fn im2col(&self, images: usize) -> Arc<Gather> {
+        static CACHE: Mutex<Vec<((Conv2d, usize), Arc<Gather>)>> = Mutex::new(Vec::new());
+        let key = (*self, images);
+        let mut cache = CACHE.lock().expect("im2col cache");
+        if let Some((_, g)) = cache.iter().find(|(k, _)| *k == key) {
+            return g.clone();
+        }
+        let g = self.build_im2col(images);
+        if cache.len() >= 32 {
+            cache.remove(0);
+        }
+        cache.push((key, g.clone()));
+        g
+    }
+
+    /// Output row `(n · OH + oh) · OW + ow` holds that position's patch.
+    fn build_im2col(&self, images: usize) -> Arc<Gather> {
         let (oh, ow) = self.out_hw();
         let (h, w, c) = (self.height, self.width, self.channels);
         let (kh, kw) = self.kernel;

@@ -38,11 +38,12 @@ pub(crate) enum Op<T: Float> {
     Slice(Var<T>, Axis, usize),
     Concat(Vec<Var<T>>, Axis),
     Gather(Var<T>, Arc<Gather>),
+    Reshape(Var<T>),
     Scatter(Var<T>, Arc<Gather>),
 }
 
 /// A fixed linear re-indexing of a tensor's elements (row-major): `out[i] = x[src[i]]`, or 0
-/// where `src[i]` is [`Gather::ZERO`]. Reshapes, permutations and im2col are each one. Its
+/// where `src[i]` is [`Gather::ZERO`]. Permutations and im2col are each one. Its
 /// adjoint scatters back (summing where an element was read more than once); each is the other's
 /// backward, so both are differentiable to any order.
 #[derive(Debug)]
@@ -91,6 +92,7 @@ impl<T: Float> Op<T> {
             | BroadcastTo(a)
             | Slice(a, ..)
             | Gather(a, _)
+            | Reshape(a)
             | Scatter(a, _) => vec![a],
             Concat(parts, _) => parts.iter().collect(),
         }
@@ -118,6 +120,7 @@ impl<T: Float> Op<T> {
             | BroadcastTo(a)
             | Slice(a, ..)
             | Gather(a, _)
+            | Reshape(a)
             | Scatter(a, _) => vec![a],
             Concat(parts, _) => parts,
         }
@@ -218,6 +221,7 @@ impl<T: Float> Op<T> {
                 Var::concat(&parts, *axis)
             }),
             Gather(a, index) => push(a, &|| g.scatter(index)),
+            Reshape(a) => push(a, &|| g.reshape(a.shape())),
             Scatter(a, index) => push(a, &|| g.gather(index)),
             Concat(parts, axis) => {
                 let mut offset = 0;
@@ -466,11 +470,17 @@ impl<T: Float> Var<T> {
         )
     }
 
-    /// The same elements (row-major) in another shape.
+    /// The same elements (row-major) in another shape (a copy: no index is built).
     pub fn reshape(&self, shape: Shape) -> Var<T> {
         let (from, n) = (self.shape(), self.shape().0 * self.shape().1);
         assert_eq!(n, shape.0 * shape.1, "reshape {from:?} to {shape:?}");
-        self.gather(&Gather::new((0..n as u32).collect(), from, shape))
+        if from == shape {
+            return self.clone();
+        }
+        Var::from_op(
+            Tensor::from_vec(self.value().to_vec(), shape),
+            Op::Reshape(self.clone()),
+        )
     }
 
     /// Normalizes each row to zero mean and unit variance (a composite of the ops above).
