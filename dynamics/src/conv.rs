@@ -9,6 +9,9 @@ use crate::ops::Gather;
 use crate::var::Var;
 use crate::Float;
 
+/// A cached im2col index: the geometry and image count it is for.
+type Im2colEntry = ((Conv2d, usize), Arc<Gather>);
+
 /// A 2-D convolution's geometry: input H × W × C, a KH × KW kernel, stride, zero padding.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Conv2d {
@@ -34,7 +37,7 @@ impl Conv2d {
 
     /// im2col of `images` images (cached: a policy convolves the same shapes at every step).
     pub fn im2col(&self, images: usize) -> Arc<Gather> {
-        static CACHE: Mutex<Vec<((Conv2d, usize), Arc<Gather>)>> = Mutex::new(Vec::new());
+        static CACHE: Mutex<Vec<Im2colEntry>> = Mutex::new(Vec::new());
         let key = (*self, images);
         let mut cache = CACHE.lock().expect("im2col cache");
         if let Some((_, g)) = cache.iter().find(|(k, _)| *k == key) {
