@@ -186,7 +186,8 @@ fn draw<DB: DrawingBackend>(
     shots: &[usize],
 ) -> Result<()> {
     area.fill(&WHITE).map_err(err)?;
-    let max_size = rows.iter().map(|r| r.dataset_size).max().unwrap_or(1) as f64;
+    let sizes = rows.iter().map(|r| r.dataset_size).filter(|&s| s > 0);
+    let (min_size, max_size) = (sizes.clone().min().unwrap_or(1) as f64, sizes.max().unwrap_or(1) as f64);
     let random = rows.iter().find(|r| r.method == "random").map(|r| 100.0 * r.success);
     for (panel, &k) in area.split_evenly((1, shots.len().max(1))).iter().zip(shots) {
         let mut chart = ChartBuilder::on(panel)
@@ -194,12 +195,15 @@ fn draw<DB: DrawingBackend>(
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(50)
-            .build_cartesian_2d((0.0..max_size * 1.05).log_scale(), 0.0..100.0)
+            // Room above 100% for the legend, so that it hides no line.
+            .build_cartesian_2d((min_size * 0.7..max_size * 1.4).log_scale(), 0.0..135.0)
             .map_err(err)?;
         chart
             .configure_mesh()
             .x_desc("meta-training demonstrations")
             .y_desc("success (%)")
+            .y_labels(8)
+            .y_label_formatter(&|y| if *y <= 100.0 { format!("{y:.0}") } else { String::new() })
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(err)?;
@@ -242,7 +246,14 @@ fn draw<DB: DrawingBackend>(
                 .label("random torques")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
         }
-        plots::legend(&mut chart)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperMiddle)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(err)?;
     }
     Ok(())
 }
