@@ -71,8 +71,8 @@ fn reporter(quiet: bool) -> impl Fn(Progress) + Sync {
     }
 }
 
-pub fn demos(exp: &Experiment, quiet: bool) -> Result<()> {
-    let (train, test) = exp.datasets(&reporter(quiet))?;
+pub fn demos(exp: &Experiment) -> Result<()> {
+    let (train, test) = exp.datasets(&reporter(false))?;
     for (name, d) in [("train", &train), ("test", &test)] {
         println!(
             "{}: {} tasks x {} demonstrations ({} expert attempts redrawn) in {}",

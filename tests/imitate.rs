@@ -112,30 +112,8 @@ fn eval_prints_one_json_line_and_writes_table_and_chart() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn a_bad_config_or_demo_file_is_one_line_naming_it() {
-    let dir = temp("bad");
-    let config = tiny_config(&dir);
-    let text = std::fs::read_to_string(&config)
-        .unwrap()
-        .replace("meta_batch", "metabatch");
-    std::fs::write(&config, text).unwrap();
-    let (ok, _, stderr) = limber(&[
-        "imitate",
-        "demos",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(!ok && stderr.lines().count() == 1, "{stderr}");
-    assert!(stderr.contains("tiny.toml") && stderr.contains("metabatch"), "{stderr}");
-
-    // A file that is not a demo file where the training set should be.
-    let config = tiny_config(&dir);
-    let out = dir.join("exp");
-    std::fs::create_dir_all(out.join("data")).unwrap();
-    std::fs::write(out.join("data/train.safetensors"), b"not safetensors").unwrap();
+/// `limber imitate demos` with `config` into `out`, which must fail with one line: that line.
+fn demos_fails(config: &std::path::Path, out: &std::path::Path) -> String {
     let (ok, _, stderr) = limber(&[
         "imitate",
         "demos",
@@ -145,6 +123,26 @@ fn a_bad_config_or_demo_file_is_one_line_naming_it() {
         out.to_str().unwrap(),
     ]);
     assert!(!ok && stderr.lines().count() == 1, "{stderr}");
+    stderr
+}
+
+#[test]
+fn a_bad_config_or_demo_file_is_one_line_naming_it() {
+    let dir = temp("bad");
+    let config = tiny_config(&dir);
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("meta_batch", "metabatch");
+    std::fs::write(&config, text).unwrap();
+    let stderr = demos_fails(&config, &dir);
+    assert!(stderr.contains("tiny.toml") && stderr.contains("metabatch"), "{stderr}");
+
+    // A file that is not a demo file where the training set should be.
+    let config = tiny_config(&dir);
+    let out = dir.join("exp");
+    std::fs::create_dir_all(out.join("data")).unwrap();
+    std::fs::write(out.join("data/train.safetensors"), b"not safetensors").unwrap();
+    let stderr = demos_fails(&config, &out);
     assert!(stderr.contains("train.safetensors"), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
