@@ -712,10 +712,9 @@ fn main() -> Result<()> {
                 json,
             )?;
         }
-        Command::Imitate(Imitate::Demos { args }) => imitation::demos(
-            &imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?,
-            false,
-        )?,
+        Command::Imitate(Imitate::Demos { args }) => {
+            imitation::demos(&imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?)?
+        }
         Command::Imitate(Imitate::Train {
             args,
             method,
