@@ -66,8 +66,8 @@ impl std::str::FromStr for Method {
     }
 }
 
-/// Network sizes and MIL's inner loop (reference values: tianheyu927/mil's reach scripts and
-/// thesis B.2.1, `../shared/reference/meta_learning.md` §6).
+/// Network sizes and MIL's inner loop. Defaults: the quick preset's (thesis B.2.1 sizes; the inner
+/// step as tuned here, README; the reference's values are in `../shared/reference/meta_learning.md` §6).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PolicyConfig {
@@ -96,13 +96,13 @@ impl Default for PolicyConfig {
     fn default() -> Self {
         Self {
             hidden: vec![200, 200, 200],
-            layer_norm: true,
+            layer_norm: false,
             bias_transform: 10,
             two_head: false,
             inner_steps: 1,
             inner_lr: 0.01,
             inner_clip: 10.0,
-            loss_multiplier: 1.0,
+            loss_multiplier: 10.0,
             lstm_hidden: 512,
             context: 64,
         }
