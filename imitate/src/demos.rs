@@ -156,10 +156,7 @@ impl Dataset {
         for (key, want) in [("horizon", T), ("obs_dim", OBS_DIM)] {
             let got: usize = c.meta(key)?;
             if got != want {
-                return Err(field(
-                    if key == "horizon" { "horizon" } else { "obs_dim" },
-                    format!("is {got}, expected {want}"),
-                ));
+                return Err(field(key, format!("is {got}, expected {want}")));
             }
         }
         let recipe: Recipe = c.meta("recipe")?;

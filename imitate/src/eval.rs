@@ -20,12 +20,12 @@ pub fn trial_layout(seed: u64, data: &Dataset, task: usize, trial: usize) -> Lay
     data.tasks[task].layout(&mut StdRng::seed_from_u64(s))
 }
 
-/// Runs `act` from each observation for one episode in `layout`; the fingertip's path.
+/// Runs `act` from each observation for one episode of `env` in `layout`; the fingertip's path.
 pub fn rollout(
+    env: &mut Reach,
     layout: &Layout,
     mut act: impl FnMut(&[f64; OBS_DIM]) -> [f64; 2],
 ) -> Result<Vec<[f64; 2]>, MujocoError> {
-    let mut env = Reach::new()?;
     env.reset(layout);
     let mut tips = Vec::with_capacity(T);
     for _ in 0..T {
@@ -46,10 +46,11 @@ pub fn success(policy: &Policy, test: &Dataset, shots: usize, trials: usize, see
             let phi = net.adapt(&policy.params.vars, &demos, false);
             let _g = no_grad();
             let context: Context = net.context(&phi, &demos);
+            let mut env = Reach::new()?;
             let mut hits = 0;
             for trial in 0..trials {
                 let layout = trial_layout(seed, test, t, trial);
-                let tips = rollout(&layout, |o| {
+                let tips = rollout(&mut env, &layout, |o| {
                     let x = Tensor::from_vec(o.iter().map(|&v| v as f32).collect(), (1, OBS_DIM));
                     let a = net.act(&phi, &Var::constant(policy.normalizer.normalize(&x)), &context);
                     [a.value().get(0, 0) as f64, a.value().get(0, 1) as f64]
@@ -68,10 +69,13 @@ pub fn random_success(test: &Dataset, trials: usize, seed: u64) -> Result<usize,
         .into_par_iter()
         .map(|t| {
             let mut rng = StdRng::seed_from_u64(seed ^ t as u64);
+            let mut env = Reach::new()?;
             let mut hits = 0;
             for trial in 0..trials {
                 let layout = trial_layout(seed, test, t, trial);
-                let tips = rollout(&layout, |_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])?;
+                let tips = rollout(&mut env, &layout, |_| {
+                    [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]
+                })?;
                 hits += usize::from(reach::reached(&tips, layout.targets[test.tasks[t].goal]));
             }
             Ok(hits)

@@ -196,7 +196,12 @@ pub fn train(
             losses: vec![],
         }
     };
-    let plain: Vec<Demo> = data.demos.iter().map(|d| state.policy.demo(d)).collect();
+    // Without augmentation every draw is one of these; with it, each draw is made fresh.
+    let plain: Vec<Demo> = if train.augment {
+        vec![]
+    } else {
+        data.demos.iter().map(|d| state.policy.demo(d)).collect()
+    };
     while state.iteration < train.iterations {
         // Each iteration's draws depend on the seed and the iteration only, so a resumed run
         // draws what the uninterrupted one would have.
