@@ -1,0 +1,77 @@
+//! The tuning harness behind the README's validation numbers: one method trained on the first
+//! TASKS training tasks (seed 1, the quick preset's training set) and scored on a validation set
+//! of 40 held-out tasks × 10 trials (seed 2, never the reported test seed 1001).
+//!
+//! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
+//! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR` and
+//! `AUGMENT` (0/1) in the environment; defaults are the quick preset's. A run folder
+//! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
+
+use imitate::demos::{Dataset, Recipe};
+use imitate::domain::Split;
+use imitate::expert::ExpertConfig;
+use imitate::policy::{Method, PolicyConfig};
+use imitate::train::{train, TrainConfig};
+use std::path::Path;
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let method: Method = a[1].parse().expect("a method");
+    let iterations: usize = a[2].parse().expect("iterations");
+    let tasks: usize = a[3].parse().expect("training tasks");
+    let env = |k: &str, d: f64| std::env::var(k).ok().map_or(d, |v| v.parse().expect("a number"));
+    let dir = Path::new("runs/validate");
+    std::fs::create_dir_all(dir).unwrap();
+    let recipe = |split, seed, tasks, demos_per_task| Recipe {
+        split,
+        seed,
+        tasks,
+        demos_per_task,
+        expert: ExpertConfig::default(),
+    };
+    let train_data = Dataset::cached(&dir.join("train.safetensors"), &recipe(Split::Train, 1, 100, 4), |_| {}).unwrap();
+    let validation = Dataset::cached(
+        &dir.join("validation.safetensors"),
+        &recipe(Split::Test, 2, 40, 5),
+        |_| {},
+    )
+    .unwrap();
+    let policy = PolicyConfig {
+        inner_lr: a.get(4).map_or(0.01, |s| s.parse().expect("inner lr")),
+        loss_multiplier: env("M", 10.0),
+        inner_clip: env("CLIP", 10.0),
+        layer_norm: env("LN", 0.0) > 0.5,
+        two_head: env("TWO", 0.0) > 0.5,
+        inner_steps: env("STEPS", 1.0) as usize,
+        bias_transform: env("BT", 10.0) as usize,
+        ..PolicyConfig::default()
+    };
+    let t = TrainConfig {
+        iterations,
+        meta_batch: env("MB", 5.0) as usize,
+        lr: env("LR", 0.001),
+        augment: env("AUGMENT", 1.0) > 0.5,
+        ..TrainConfig::default()
+    };
+    let path = dir.join(format!("{method}-{tasks}.safetensors"));
+    let clock = std::time::Instant::now();
+    let (trained, losses) = train(method, &policy, &t, &train_data.prefix(tasks), &path, |i, l| {
+        if i % 1000 == 0 {
+            eprintln!("{i} {l:.4}");
+        }
+    })
+    .unwrap();
+    let tail = losses.iter().rev().take(50);
+    eprintln!(
+        "trained in {:.0} s, last losses {:.4}",
+        clock.elapsed().as_secs_f64(),
+        tail.clone().sum::<f32>() / tail.count().max(1) as f32
+    );
+    for shots in [1, 5] {
+        let hits = imitate::eval::success(&trained, &validation, shots, 10, 0).unwrap();
+        println!(
+            "{method} {tasks} tasks {iterations} iterations: {shots}-shot {hits}/{}",
+            validation.tasks.len() * 10
+        );
+    }
+}
