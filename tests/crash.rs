@@ -27,20 +27,44 @@ fn limber(args: &[&str]) -> (bool, String) {
     (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
-/// Runs `args` and kills it with SIGKILL after `after`; false if it had finished by then.
-fn kill_after(args: &[&str], after: Duration) -> bool {
+/// Files under `dir`, recursively: a run's progress as it is written.
+fn files_under(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    entries
+        .flatten()
+        .map(|e| if e.path().is_dir() { files_under(&e.path()) } else { 1 })
+        .sum()
+}
+
+/// Where to kill a run: once `files` files exist in its folder, plus `delay`.
+#[derive(Debug, Clone, Copy)]
+struct KillPoint {
+    files: usize,
+    delay: Duration,
+}
+
+/// Runs `args` writing into `out`, kills it with SIGKILL at `at`; false if it had finished by
+/// then. Counting files rather than timing from the start keeps the kill inside the run however
+/// loaded the machine is.
+fn kill_at(args: &[&str], out: &Path, at: KillPoint) -> bool {
     let mut child = Command::new(env!("CARGO_BIN_EXE_limber"))
         .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let start = Instant::now();
-    while start.elapsed() < after {
+    while files_under(out) < at.files {
         if child.try_wait().unwrap().is_some() {
             return false;
         }
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let start = Instant::now();
+    while start.elapsed() < at.delay {
+        if child.try_wait().unwrap().is_some() {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
     child.kill().unwrap();
     child.wait().unwrap();
@@ -53,10 +77,17 @@ fn tensors(dir: &Path) -> Vec<(String, Vec<f32>)> {
     ck.tensors.into_iter().map(|(n, t)| (n, t.data().to_vec())).collect()
 }
 
-/// Kill points spread over the length of a whole run, seeded.
-fn kill_points(whole: Duration, seed: u64) -> Vec<Duration> {
+/// Kill points spread over a whole run that wrote `files` files in `wall`, seeded: after a
+/// random number of them, plus a random part of the mean time between two.
+fn kill_points(files: usize, wall: Duration, seed: u64) -> Vec<KillPoint> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    (0..KILLS).map(|_| whole.mul_f64(rng.random_range(0.0..1.0))).collect()
+    let gap = wall / files.max(1) as u32;
+    (0..KILLS)
+        .map(|_| KillPoint {
+            files: rng.random_range(0..files),
+            delay: gap.mul_f64(rng.random_range(0.0..1.0)),
+        })
+        .collect()
 }
 
 #[test]
@@ -67,10 +98,11 @@ fn train_killed_anywhere_resumes_to_the_uninterrupted_tensors() {
     assert!(ok, "{err}");
     let expected = tensors(&whole);
     let mut killed = 0;
-    for (i, at) in kill_points(clock.elapsed(), 7).into_iter().enumerate() {
+    let points = kill_points(files_under(&whole), clock.elapsed(), 7);
+    for (i, at) in points.into_iter().enumerate() {
         let dir = temp(&format!("train-{i}"));
         let out = dir.to_str().unwrap();
-        killed += kill_after(&["train", "--config", SMALL, "--out", out, "--json"], at) as usize;
+        killed += kill_at(&["train", "--config", SMALL, "--out", out, "--json"], &dir, at) as usize;
         let (ok, err) = limber(&["train", "--config", SMALL, "--out", out, "--resume", "--json"]);
         assert!(ok, "kill {i} at {at:?}: {err}");
         assert_eq!(tensors(&dir), expected, "kill {i} at {at:?}");
@@ -116,10 +148,11 @@ fn eval_killed_anywhere_finishes_with_the_uninterrupted_table() {
     let clock = Instant::now();
     let expected = run(whole.to_str().unwrap());
     let mut killed = 0;
-    for (i, at) in kill_points(clock.elapsed(), 11).into_iter().enumerate() {
+    let points = kill_points(files_under(&whole), clock.elapsed(), 11);
+    for (i, at) in points.into_iter().enumerate() {
         let dir = temp(&format!("eval-{i}"));
         let a = args(dir.to_str().unwrap());
-        killed += kill_after(&a.iter().map(String::as_str).collect::<Vec<_>>(), at) as usize;
+        killed += kill_at(&a.iter().map(String::as_str).collect::<Vec<_>>(), &dir, at) as usize;
         assert_eq!(run(dir.to_str().unwrap()), expected, "kill {i} at {at:?}");
     }
     assert!(
