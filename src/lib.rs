@@ -1,4 +1,10 @@
-//! The `limber` command's library side: benchmark workloads shared by `limber bench` and the
-//! criterion benches, so both measure exactly the same work.
+//! The `limber` command's library side: what the command line and the Python package share —
+//! the run folders of `train`, `rollout`, `demo` and `eval` (logs, plots, videos, reports) and the
+//! benchmark workloads of `limber bench` and the criterion benches.
 
 pub mod bench;
+pub mod imitation;
+pub mod plots;
+pub mod run;
+pub mod runlog;
+pub mod video;

@@ -5,12 +5,6 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-mod imitation;
-mod plots;
-mod run;
-mod runlog;
-mod video;
-
 use adapt::config::RuleKind;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -19,6 +13,7 @@ use dynamics::meta::Order;
 use envs::render::{Camera, RenderOptions};
 use envs::EnvKind;
 use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
+use limber::{imitation, run, video};
 use mpc::PlannerKind;
 use std::path::PathBuf;
 
@@ -674,43 +669,18 @@ fn main() -> Result<()> {
             out,
             json,
         } => {
-            let letters = tasks.unwrap_or_else(|| {
-                if task_file.is_empty() {
-                    "abcdefghijklm".into()
-                } else {
-                    String::new()
-                }
-            });
-            let mut tasks = letters
-                .chars()
-                .map(adapt::eval::EvalTask::builtin)
-                .collect::<Result<Vec<_>, _>>()?;
-            for f in &task_file {
-                tasks.push(adapt::eval::EvalTask::from_file(f)?);
-            }
-            let methods = methods
-                .iter()
-                .map(|m| m.parse::<adapt::eval::Method>())
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(anyhow::Error::msg)?;
-            let source = config
-                .as_ref()
-                .map_or_else(|| format!("preset {preset}"), |f| format!("config {}", f.display()));
-            let mut config = run::train_config(&preset, config.as_deref(), None, None, seed)?;
-            if let Some(p) = planner {
-                config.set("mpc.planner", p.name(), "--planner")?;
-            }
-            run::eval(
-                &adapt::eval::EvalSpec {
-                    config,
-                    source,
-                    tasks,
-                    methods,
-                    seeds,
-                    dir: out,
-                },
-                json,
-            )?;
+            let spec = run::eval_spec(&run::EvalArgs {
+                preset,
+                config,
+                planner,
+                tasks,
+                task_files: task_file,
+                methods,
+                seeds,
+                seed,
+                out,
+            })?;
+            run::eval(&spec, json)?;
         }
         Command::Imitate(Imitate::Demos { args }) => {
             imitation::demos(&imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?)?

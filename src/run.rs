@@ -361,17 +361,7 @@ fn write_run(
 /// side; the renderers open before any rollout, so a machine without EGL fails at once.
 pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
     let s = setup(spec)?;
-    let rules: Vec<RuleConfig> = if spec.rules.is_empty() {
-        vec![s.learner.rule.clone()]
-    } else {
-        spec.rules
-            .iter()
-            .map(|&kind| RuleConfig {
-                kind,
-                ..s.learner.rule.clone()
-            })
-            .collect()
-    };
+    let rules = rules(&s, spec);
     let mut renderers = match &spec.video {
         Some(options) => video::renderers(&vec![&s.env; rules.len()], options)?,
         None => vec![],
@@ -422,6 +412,31 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
         });
     }
     Ok(outcomes)
+}
+
+/// The rules a spec asks for, with the checkpoint's settings.
+fn rules(s: &Setup, spec: &RolloutSpec) -> Vec<RuleConfig> {
+    if spec.rules.is_empty() {
+        vec![s.learner.rule.clone()]
+    } else {
+        spec.rules
+            .iter()
+            .map(|&kind| RuleConfig {
+                kind,
+                ..s.learner.rule.clone()
+            })
+            .collect()
+    }
+}
+
+/// The spec's rollouts exactly as [`rollout`] runs them, without a run folder (`out` and
+/// `video` are not used): what the Python package returns when it is not asked to write one.
+pub fn rollout_records(spec: &RolloutSpec) -> Result<Vec<(RuleKind, Rollout)>> {
+    let s = setup(spec)?;
+    rules(&s, spec)
+        .iter()
+        .map(|rule| Ok((rule.kind, record(&s, rule, usize::MAX)?.0)))
+        .collect()
 }
 
 /// A rule as a video pane names it.
@@ -494,6 +509,60 @@ pub fn demo(
         out: out.to_path_buf(),
     })
     .map(|mut outcomes| outcomes.remove(0))
+}
+
+/// What `limber eval` (and `limber.ray`) is asked for, as the command line says it.
+pub struct EvalArgs {
+    pub preset: String,
+    pub config: Option<PathBuf>,
+    pub planner: Option<PlannerKind>,
+    /// Test task letters (`None`: all, unless task files are given).
+    pub tasks: Option<String>,
+    pub task_files: Vec<PathBuf>,
+    pub methods: Vec<String>,
+    pub seeds: usize,
+    pub seed: Option<u64>,
+    pub out: PathBuf,
+}
+
+/// The comparison `args` ask for.
+pub fn eval_spec(args: &EvalArgs) -> Result<adapt::eval::EvalSpec> {
+    let letters = args.tasks.clone().unwrap_or_else(|| {
+        if args.task_files.is_empty() {
+            "abcdefghijklm".into()
+        } else {
+            String::new()
+        }
+    });
+    let mut tasks = letters
+        .chars()
+        .map(adapt::eval::EvalTask::builtin)
+        .collect::<Result<Vec<_>, _>>()?;
+    for f in &args.task_files {
+        tasks.push(adapt::eval::EvalTask::from_file(f)?);
+    }
+    let methods = args
+        .methods
+        .iter()
+        .map(|m| m.parse::<adapt::eval::Method>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let source = args.config.as_ref().map_or_else(
+        || format!("preset {}", args.preset),
+        |f| format!("config {}", f.display()),
+    );
+    let mut config = train_config(&args.preset, args.config.as_deref(), None, None, args.seed)?;
+    if let Some(p) = args.planner {
+        config.set("mpc.planner", p.name(), "--planner")?;
+    }
+    Ok(adapt::eval::EvalSpec {
+        config,
+        source,
+        tasks,
+        methods,
+        seeds: args.seeds,
+        dir: args.out.clone(),
+    })
 }
 
 /// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.

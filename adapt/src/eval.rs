@@ -168,21 +168,6 @@ pub struct EvalSpec {
     pub dir: PathBuf,
 }
 
-/// Trains (or loads, when the cache holds a finished run of the same config) one model.
-fn model(cfg: &Config, dir: &Path) -> Result<Learner, EvalError> {
-    let text = cfg.to_toml();
-    // The values a model was trained with, whatever else the stored file says.
-    let stale = std::fs::read_to_string(dir.join("config.toml"))
-        .ok()
-        .and_then(|t| Config::from_toml(&t, "cached config").ok())
-        .is_none_or(|stored| stored.to_toml() != text);
-    if stale {
-        let _ = std::fs::remove_dir_all(dir);
-    }
-    // Resumes a model whose training was killed; a fresh one writes its config.toml.
-    Ok(train(cfg, dir, true, &mut |_, _| {}, |_| {})?)
-}
-
 /// What one (task, method, seed) rollout gave.
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
 struct Outcome {
@@ -204,9 +189,14 @@ impl Outcome {
     /// whose checksum does not match is an error naming it. `Ok(Some((o, false)))`: a file written
     /// before checksums existed, used unchecked.
     fn cached(path: &Path, key: &str) -> Result<Option<(Self, bool)>, EvalError> {
-        let Ok(text) = std::fs::read_to_string(path) else {
-            return Ok(None);
-        };
+        match std::fs::read_to_string(path) {
+            Ok(text) => Self::parse(path, &text, key),
+            Err(_) => Ok(None),
+        }
+    }
+
+    /// [`Outcome::cached`] on the text of the file at `path`.
+    fn parse(path: &Path, text: &str, key: &str) -> Result<Option<(Self, bool)>, EvalError> {
         let corrupt = |what: &str| {
             EvalError::Spec(format!(
                 "{} {what}: the file is corrupt; delete it to rerun that rollout",
@@ -225,15 +215,11 @@ impl Outcome {
         Ok(serde_json::from_str(value).ok().map(|o| (o, checked)))
     }
 
-    /// Written atomically (temp file, rename), so a kill leaves either nothing or the whole file.
-    fn store(&self, path: &Path, key: &str) -> Result<(), EvalError> {
-        let io = |e: std::io::Error| EvalError::Spec(format!("write {}: {e}", path.display()));
-        std::fs::create_dir_all(path.parent().expect("a file in a folder")).map_err(io)?;
-        let tmp = path.with_extension("tmp");
+    /// What its cache file holds: the key, the outcome, the checksum over both.
+    fn file_text(&self, key: &str) -> String {
         let value = serde_json::to_string(self).expect("an outcome serializes");
         let sum = checksum(key, &value);
-        std::fs::write(&tmp, format!("{key}\n---\n{value}\n---\n{sum}")).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        format!("{key}\n---\n{value}\n---\n{sum}")
     }
 }
 
@@ -259,182 +245,322 @@ fn rule_of(method: Method) -> RuleKind {
     }
 }
 
-/// Runs the comparison; `progress(message)` is called as models are trained and cells finish.
-pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<Cell>, EvalError> {
-    let tasks = &spec.tasks;
-    if spec.methods.is_empty() || spec.seeds == 0 || tasks.is_empty() {
-        return Err(EvalError::Spec("no tasks, no methods or no seeds".into()));
-    }
-    for (i, t) in tasks.iter().enumerate() {
-        if tasks[..i].iter().any(|u| u.id == t.id) {
-            return Err(EvalError::Spec(format!("task {} is listed twice", t.label())));
+/// A model the comparison trains: its run folder's name under `models/` and its config.
+#[derive(Clone, Debug)]
+pub struct ModelJob {
+    pub name: String,
+    pub config: Config,
+}
+
+impl ModelJob {
+    /// Trains the model into `dir` (or loads it, when `dir` holds a finished run of the same
+    /// config; a killed training resumes).
+    pub fn run(&self, dir: &Path) -> Result<Learner, EvalError> {
+        let text = self.config.to_toml();
+        // The values a model was trained with, whatever else the stored file says.
+        let stale = std::fs::read_to_string(dir.join("config.toml"))
+            .ok()
+            .and_then(|t| Config::from_toml(&t, "cached config").ok())
+            .is_none_or(|stored| stored.to_toml() != text);
+        if stale {
+            let _ = std::fs::remove_dir_all(dir);
         }
+        Ok(train(&self.config, dir, true, &mut |_, _| {}, |_| {})?)
     }
-    // The config of each task's env (its `per_env` settings merged in).
-    let configs: Vec<Config> = tasks
-        .iter()
-        .map(|t| spec.config.for_env(t.task.env, "eval config"))
-        .collect::<Result<_, _>>()?;
-    // Every rollout, with where its result is cached and the values it depends on.
-    let jobs: Vec<(usize, Method, u64)> = (0..tasks.len())
-        .flat_map(|t| {
-            spec.methods
-                .iter()
-                .flat_map(move |&m| (0..spec.seeds as u64).map(move |s| (t, m, s)))
-        })
-        .collect();
-    let loop_cfg =
-        |t: usize, seed: u64| LoopConfig::test(&configs[t], tasks[t].task.steps(), spec.config.seed * 1000 + seed);
-    let cache_of = |&(t, method, seed): &(usize, Method, u64)| {
-        let task = &tasks[t];
-        let loop_cfg = loop_cfg(t, seed);
-        // A finished rollout is kept, so a killed eval (or one run in parts) redoes nothing.
-        let path = spec
-            .dir
-            .join("rollouts")
-            .join(format!("{}-{}-{}.json", task.id, method.name(), loop_cfg.seed));
+}
+
+/// One (task, method, seed) rollout of the comparison.
+#[derive(Clone, Debug)]
+pub struct RolloutJob {
+    /// Index into the spec's tasks.
+    pub task: usize,
+    pub method: Method,
+    pub seed: u64,
+    /// Where its outcome is cached, relative to the eval folder (`rollouts/…`).
+    pub file: PathBuf,
+    /// The values the outcome depends on, stored with it.
+    key: String,
+    /// The model it runs (`None`: the true model).
+    pub model: Option<String>,
+}
+
+/// The comparison taken apart: the models to train and the rollouts to run, each runnable on
+/// its own (`limber eval` runs them here, `python -m limber.ray eval` as Ray tasks), and the
+/// table assembled from the cached rollouts.
+pub struct Plan<'a> {
+    spec: &'a EvalSpec,
+    /// The config of each task's env (its `per_env` settings merged in).
+    configs: Vec<Config>,
+    /// Every rollout of the table and its cached outcome, if there is one.
+    rollouts: Vec<(RolloutJob, Option<Outcome>)>,
+    /// Cached outcomes written before Limber checked its files.
+    unchecked: usize,
+}
+
+impl EvalSpec {
+    /// The plan of the comparison, with what the eval folder already holds.
+    pub fn plan(&self) -> Result<Plan<'_>, EvalError> {
+        let tasks = &self.tasks;
+        if self.methods.is_empty() || self.seeds == 0 || tasks.is_empty() {
+            return Err(EvalError::Spec("no tasks, no methods or no seeds".into()));
+        }
+        for (i, t) in tasks.iter().enumerate() {
+            if tasks[..i].iter().any(|u| u.id == t.id) {
+                return Err(EvalError::Spec(format!("task {} is listed twice", t.label())));
+            }
+        }
+        let configs: Vec<Config> = tasks
+            .iter()
+            .map(|t| self.config.for_env(t.task.env, "eval config"))
+            .collect::<Result<_, _>>()?;
+        let mut plan = Plan {
+            spec: self,
+            configs,
+            rollouts: vec![],
+            unchecked: 0,
+        };
+        for t in 0..tasks.len() {
+            for &method in &self.methods {
+                for seed in 0..self.seeds as u64 {
+                    let job = plan.rollout_job(t, method, seed)?;
+                    // A finished rollout is kept, so a killed eval (or one run in parts) redoes
+                    // nothing.
+                    let cached = Outcome::cached(&self.dir.join(&job.file), &job.key)?.map(|(o, checked)| {
+                        plan.unchecked += !checked as usize;
+                        o
+                    });
+                    plan.rollouts.push((job, cached));
+                }
+            }
+        }
+        Ok(plan)
+    }
+}
+
+impl Plan<'_> {
+    fn loop_cfg(&self, t: usize, seed: u64) -> LoopConfig {
+        LoopConfig::test(
+            &self.configs[t],
+            self.spec.tasks[t].task.steps(),
+            self.spec.config.seed * 1000 + seed,
+        )
+    }
+
+    /// The model a (task, method) cell runs: the oracle trains on the task itself, every other
+    /// learned method shares one model per env and rule.
+    fn model_job(&self, t: usize, method: Method) -> Result<Option<ModelJob>, EvalError> {
+        if method == Method::TrueModel {
+            return Ok(None);
+        }
+        let task = &self.spec.tasks[t];
+        let mut config = self.configs[t].clone();
+        let kind = serde_json::to_value(rule_of(method)).expect("a rule serializes");
+        config.set("rule.kind", kind.as_str().unwrap_or_default(), "eval")?;
+        let name = match method {
+            Method::MbOracle => {
+                config.train.task = Some(task.train_task());
+                format!("oracle-{}", task.id)
+            }
+            _ => format!(
+                "{}-{}",
+                task.task.env,
+                serde_json::to_value(config.rule.kind).unwrap().as_str().unwrap_or("")
+            ),
+        };
+        Ok(Some(ModelJob { name, config }))
+    }
+
+    fn rollout_job(&self, t: usize, method: Method, seed: u64) -> Result<RolloutJob, EvalError> {
+        let task = &self.spec.tasks[t];
+        let loop_cfg = self.loop_cfg(t, seed);
+        let file = Path::new("rollouts").join(format!("{}-{}-{}.json", task.id, method.name(), loop_cfg.seed));
         // MPC on the true model depends on the planner settings alone, not on any training.
         let mut key = match method {
             Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
-            _ => format!("{}\n{:?}", configs[t].to_toml(), loop_cfg),
+            _ => format!("{}\n{:?}", self.configs[t].to_toml(), loop_cfg),
         };
         if let Some(mjcf) = &task.task.mjcf {
             key += &format!("\nmjcf {}", mjcf.display());
         }
-        (path, key)
-    };
-    let caches: Vec<(PathBuf, String)> = jobs.iter().map(cache_of).collect();
-    let unchecked = std::sync::atomic::AtomicUsize::new(0);
-    let cached: Vec<Option<Outcome>> = caches
-        .iter()
-        .map(|(path, key)| {
-            Ok(Outcome::cached(path, key)?.map(|(o, checked)| {
-                if !checked {
-                    unchecked.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                }
-                o
-            }))
+        let model = self.model_job(t, method)?.map(|m| m.name);
+        Ok(RolloutJob {
+            task: t,
+            method,
+            seed,
+            file,
+            key,
+            model,
         })
-        .collect::<Result<_, EvalError>>()?;
-    // Models, trained in order (training itself is parallel inside), and only those that a
-    // rollout still needs: a table whose rollouts are all cached is rebuilt without any.
-    let mut models: Vec<((String, Method), Learner)> = vec![];
-    for (t, (task, task_cfg)) in tasks.iter().zip(&configs).enumerate() {
-        for &method in &spec.methods {
-            let needed = jobs
-                .iter()
-                .zip(&cached)
-                .any(|(j, c)| j.0 == t && j.1 == method && c.is_none());
-            if method == Method::TrueModel || !needed {
-                continue;
-            }
-            let mut cfg = task_cfg.clone();
-            let kind = serde_json::to_value(rule_of(method)).expect("a rule serializes");
-            cfg.set("rule.kind", kind.as_str().unwrap_or_default(), "eval")?;
-            let name = match method {
-                Method::MbOracle => {
-                    cfg.train.task = Some(task.train_task());
-                    format!("oracle-{}", task.id)
-                }
-                _ => format!(
-                    "{}-{}",
-                    task.task.env,
-                    serde_json::to_value(cfg.rule.kind).unwrap().as_str().unwrap_or("")
-                ),
-            };
-            progress(&format!("model {name}"));
-            let learner = model(&cfg, &spec.dir.join("models").join(name))?;
-            models.push(((task.id.clone(), method), learner));
-        }
     }
-    let find = |id: &str, m: Method| models.iter().find(|((t, mm), _)| t == id && *mm == m).map(|(_, l)| l);
-    // Every rollout not cached, in parallel.
-    let outcomes: Vec<Outcome> = jobs
-        .par_iter()
-        .zip(&cached)
-        .zip(&caches)
-        .map(|((job, cached), (path, key))| -> Result<Outcome, EvalError> {
-            if let Some(o) = cached {
-                return Ok(o.clone());
-            }
-            let &(t, method, seed) = job;
-            let task = &tasks[t];
-            let loop_cfg = loop_cfg(t, seed);
-            let mut env = task.task.env()?;
-            let o = if method == Method::TrueModel {
-                Outcome {
-                    ret: run_true_model(&mut env, &loop_cfg)?,
-                    pre: None,
-                    post: None,
+
+    /// Every rollout of the table.
+    pub fn jobs(&self) -> impl Iterator<Item = &RolloutJob> {
+        self.rollouts.iter().map(|(j, _)| j)
+    }
+
+    /// The rollouts whose outcome is not cached yet.
+    pub fn missing(&self) -> Vec<&RolloutJob> {
+        self.rollouts
+            .iter()
+            .filter(|(_, o)| o.is_none())
+            .map(|(j, _)| j)
+            .collect()
+    }
+
+    /// The models that the missing rollouts need, each once, in table order.
+    pub fn models(&self) -> Result<Vec<ModelJob>, EvalError> {
+        let mut models: Vec<ModelJob> = vec![];
+        for job in self.missing() {
+            if let Some(m) = self.model_job(job.task, job.method)? {
+                if !models.iter().any(|n| n.name == m.name) {
+                    models.push(m);
                 }
-            } else {
-                let learner = find(&task.id, method).expect("trained above");
+            }
+        }
+        Ok(models)
+    }
+
+    /// A model's run folder in the eval folder.
+    pub fn model_dir(&self, name: &str) -> PathBuf {
+        self.spec.dir.join("models").join(name)
+    }
+
+    /// Runs one rollout (with `learner`, the job's model, unless it is the true model's) and
+    /// returns what its cache file holds, to be stored with [`Plan::store`].
+    pub fn run_rollout(&self, job: &RolloutJob, learner: Option<&Learner>) -> Result<String, EvalError> {
+        let loop_cfg = self.loop_cfg(job.task, job.seed);
+        let mut env = self.spec.tasks[job.task].task.env()?;
+        let o = match (job.method, learner) {
+            (Method::TrueModel, _) => Outcome {
+                ret: run_true_model(&mut env, &loop_cfg)?,
+                pre: None,
+                post: None,
+            },
+            (method, Some(learner)) => {
                 let mut rule = learner.rule.clone();
-                rule.kind = if method == Method::MbDe {
-                    RuleKind::De
-                } else {
-                    rule.kind
-                };
+                if method == Method::MbDe {
+                    rule.kind = RuleKind::De;
+                }
                 let r = run(learner, &rule, &mut env, &loop_cfg, |_, _| {})?;
                 Outcome {
                     ret: r.total_return,
                     pre: r.pre_error_median(),
                     post: r.post_error_median(),
                 }
-            };
-            o.store(path, key)?;
-            progress(&format!(
-                "{} {} seed {}: return {:.1}",
-                task.label(),
-                method.name(),
-                loop_cfg.seed,
-                o.ret
-            ));
-            Ok(o)
-        })
-        .collect::<Result<_, _>>()?;
-    let unchecked = unchecked.into_inner();
-    if unchecked > 0 {
-        progress(&format!(
-            "warning: {unchecked} cached rollouts have no checksum (written before Limber checked its files); used unchecked"
-        ));
+            }
+            (method, None) => {
+                return Err(EvalError::Spec(format!("rollout of {} needs its model", method.name())));
+            }
+        };
+        Ok(o.file_text(&job.key))
     }
-    let mut cells: Vec<Cell> = vec![];
-    for (t, task) in tasks.iter().enumerate() {
-        for &method in &spec.methods {
-            let os: Vec<&Outcome> = jobs
-                .iter()
-                .zip(&outcomes)
-                .filter(|((jt, jm, _), _)| *jt == t && *jm == method)
-                .map(|(_, o)| o)
-                .collect();
-            let rs: Vec<f64> = os.iter().map(|o| o.ret).collect();
-            cells.push(Cell {
-                task: task.id.clone(),
-                env: task.task.env.to_string(),
-                group: task.group,
-                method,
-                mean: rs.iter().sum::<f64>() / rs.len() as f64,
-                ci95: ci95(&rs),
-                returns: rs,
-                normalized: None,
-                pre_error: median(os.iter().filter_map(|o| o.pre)),
-                post_error: median(os.iter().filter_map(|o| o.post)),
-            });
-        }
-        let row = &mut cells[t * spec.methods.len()..];
-        let worst = row.iter().map(|c| c.mean).fold(f64::INFINITY, f64::min);
-        if let Some(oracle) = row.iter().find(|c| c.method == Method::MbOracle).map(|c| c.mean) {
-            for c in row.iter_mut() {
-                c.normalized = Some(if oracle > worst {
-                    (c.mean - worst) / (oracle - worst)
-                } else {
-                    1.0
+
+    /// Stores a rollout's outcome (the text [`Plan::run_rollout`] returned) in the eval folder,
+    /// atomically; a text that is not this job's is refused.
+    pub fn store(&self, job: &RolloutJob, text: &str) -> Result<String, EvalError> {
+        let path = self.spec.dir.join(&job.file);
+        let o = Outcome::parse(&path, text, &job.key)?
+            .ok_or_else(|| EvalError::Spec(format!("{}: an outcome of another rollout", path.display())))?
+            .0;
+        let io = |e: std::io::Error| EvalError::Spec(format!("write {}: {e}", path.display()));
+        std::fs::create_dir_all(path.parent().expect("a file in a folder")).map_err(io)?;
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, text).map_err(io)?;
+        std::fs::rename(&tmp, &path).map_err(io)?;
+        Ok(format!(
+            "{} {} seed {}: return {:.1}",
+            self.spec.tasks[job.task].label(),
+            job.method.name(),
+            self.loop_cfg(job.task, job.seed).seed,
+            o.ret
+        ))
+    }
+
+    /// The table, from the eval folder's cached rollouts (an error names the first one missing).
+    pub fn cells(&self) -> Result<Vec<Cell>, EvalError> {
+        let dir = &self.spec.dir;
+        let outcomes: Vec<Outcome> = self
+            .rollouts
+            .iter()
+            .map(|(job, cached)| match cached {
+                Some(o) => Ok(o.clone()),
+                None => Outcome::cached(&dir.join(&job.file), &job.key)?
+                    .map(|(o, _)| o)
+                    .ok_or_else(|| EvalError::Spec(format!("{} has not run yet", dir.join(&job.file).display()))),
+            })
+            .collect::<Result<_, _>>()?;
+        let mut cells: Vec<Cell> = vec![];
+        for (t, task) in self.spec.tasks.iter().enumerate() {
+            for &method in &self.spec.methods {
+                let os: Vec<&Outcome> = self
+                    .rollouts
+                    .iter()
+                    .zip(&outcomes)
+                    .filter(|((j, _), _)| j.task == t && j.method == method)
+                    .map(|(_, o)| o)
+                    .collect();
+                let rs: Vec<f64> = os.iter().map(|o| o.ret).collect();
+                cells.push(Cell {
+                    task: task.id.clone(),
+                    env: task.task.env.to_string(),
+                    group: task.group,
+                    method,
+                    mean: rs.iter().sum::<f64>() / rs.len() as f64,
+                    ci95: ci95(&rs),
+                    returns: rs,
+                    normalized: None,
+                    pre_error: median(os.iter().filter_map(|o| o.pre)),
+                    post_error: median(os.iter().filter_map(|o| o.post)),
                 });
             }
+            let row = &mut cells[t * self.spec.methods.len()..];
+            let worst = row.iter().map(|c| c.mean).fold(f64::INFINITY, f64::min);
+            if let Some(oracle) = row.iter().find(|c| c.method == Method::MbOracle).map(|c| c.mean) {
+                for c in row.iter_mut() {
+                    c.normalized = Some(if oracle > worst {
+                        (c.mean - worst) / (oracle - worst)
+                    } else {
+                        1.0
+                    });
+                }
+            }
         }
+        Ok(cells)
     }
-    Ok(cells)
+}
+
+/// Runs the comparison here; `progress(message)` is called as models are trained and rollouts
+/// finish. Models train in order (training itself is parallel inside), and only those that a
+/// missing rollout needs: a table whose rollouts are all cached is rebuilt without any.
+pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<Cell>, EvalError> {
+    let plan = spec.plan()?;
+    if plan.unchecked > 0 {
+        progress(&format!(
+            "warning: {} cached rollouts have no checksum (written before Limber checked its files); used unchecked",
+            plan.unchecked
+        ));
+    }
+    let mut models: Vec<(String, Learner)> = vec![];
+    for job in plan.models()? {
+        progress(&format!("model {}", job.name));
+        let learner = job.run(&plan.model_dir(&job.name))?;
+        models.push((job.name, learner));
+    }
+    let learner = |job: &RolloutJob| {
+        job.model.as_ref().map(|name| {
+            models
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, l)| l)
+                .expect("trained above")
+        })
+    };
+    plan.missing().par_iter().try_for_each(|job| -> Result<(), EvalError> {
+        let text = plan.run_rollout(job, learner(job))?;
+        progress(&plan.store(job, &text)?);
+        Ok(())
+    })?;
+    plan.cells()
 }
 
 /// Median K-step errors before → after adaptation, one row per task, for the methods that adapt.

@@ -35,7 +35,8 @@ impl PlannerKind {
     }
 
     /// The planner for `candidates` sequences of `horizon` steps per plan, seeded; with
-    /// `refine`, each plan is then refined by the Clarabel QP.
+    /// `refine`, each plan is then refined by the Clarabel QP. `Send`, so a plan may run on
+    /// another thread than the one that holds the planner (the Python package plans without the GIL).
     pub fn build<D, R>(
         self,
         candidates: usize,
@@ -43,13 +44,13 @@ impl PlannerKind {
         action_dim: usize,
         seed: u64,
         refine: Option<QpConfig>,
-    ) -> Box<dyn Planner<D, R>>
+    ) -> Box<dyn Planner<D, R> + Send>
     where
         D: BatchDynamics + 'static,
         R: BatchReward + 'static,
     {
         let a = action_dim;
-        let planner: Box<dyn Planner<D, R>> = match self {
+        let planner: Box<dyn Planner<D, R> + Send> = match self {
             Self::RandomShooting => Box::new(RandomShooting::new(candidates, horizon, a, seed)),
             Self::Cem => Box::new(Cem::new(CemConfig::cem((candidates / 5).max(2), horizon, 5), a, seed)),
             Self::Icem => {
