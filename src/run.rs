@@ -567,6 +567,18 @@ pub fn eval_spec(args: &EvalArgs) -> Result<adapt::eval::EvalSpec> {
 
 /// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.
 pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
+    let (table, value) = eval_files(spec)?;
+    if json {
+        println!("{value}");
+    } else {
+        print!("{table}");
+    }
+    Ok(())
+}
+
+/// Runs the eval (whatever its folder does not hold yet) and writes `eval.md`, `eval.json` and
+/// the charts; returns the Markdown table and the JSON rows.
+pub fn eval_files(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_json::Value)> {
     let _lock = RunLock::acquire(&spec.dir)?;
     let clock = std::time::Instant::now();
     let bar = bar();
@@ -602,10 +614,5 @@ pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
     for f in plots::write_eval_charts(&spec.dir, &cells, &spec.methods)? {
         eprintln!("wrote {}", f.display());
     }
-    if json {
-        println!("{value}");
-    } else {
-        print!("{table}");
-    }
-    Ok(())
+    Ok((table, value))
 }
