@@ -2,8 +2,8 @@
 
     .mujoco/venv/bin/python python/bench/step.py [--steps 20000] [--repeats 5]
 
-Prints one JSON line: steps per second of the Rust env stepped in Rust (``Env.bench_steps``, the
-baseline), of ``limber.make("cheetah")`` stepped from Python, of the same env through
+Every env steps the same seeded random actions from ``reset(seed=0)``. Prints one JSON line: steps
+per second of the Rust env stepped in Rust (``Env.bench_steps``, the baseline), of ``limber.make("cheetah")`` stepped from Python, of the same env through
 ``gymnasium.make`` (with Gymnasium's checker and order wrappers), and of Gymnasium's
 ``HalfCheetah-v5`` (MuJoCo's Python bindings), each the best of the repeats; and the wrapper's
 overhead over the Rust env (the bar: at most 15%).
@@ -44,7 +44,7 @@ def main():
     v5 = gymnasium.make("HalfCheetah-v5", disable_env_checker=True).unwrapped
     acts32 = [x.astype(np.float32) for x in actions]
     best = {
-        "rust": min(rust.bench_steps(n, 0) for _ in range(a.repeats)),
+        "rust": min(rust.bench_steps(np.array(actions), 0) for _ in range(a.repeats)),
         "limber.make": min(loop(wrapper, actions) for _ in range(a.repeats)),
         "gymnasium.make": min(loop(registered, actions) for _ in range(a.repeats)),
         "gymnasium.make (checked)": min(loop(registered_checked, actions) for _ in range(a.repeats)),

@@ -30,8 +30,9 @@ class Env:
         task's steps), info (``reward_<term>`` for every reward term, ``perturbation``)."""
     def render(self, width: int = 320, height: int = 240, camera: str = "auto") -> npt.NDArray[np.uint8]:
         """The current frame, height × width × 3 RGB (MuJoCo's offscreen renderer, EGL)."""
-    def bench_steps(self, n: int, seed: int) -> float:
-        """Seconds for ``n`` random steps in Rust alone (the wrapper's baseline)."""
+    def bench_steps(self, actions: npt.NDArray[np.float64], seed: int) -> float:
+        """Seconds to step the rows of ``actions`` from ``reset(seed)`` in Rust alone (the
+        wrapper's baseline)."""
     @property
     def kind(self) -> str: ...
     @property

@@ -23,7 +23,8 @@ class LimberEnv(gymnasium.Env):
     """A Limber env (``cheetah``, ``cheetah-slope``, ``cheetah-pier``, ``ant``, ``arm``), or the
     env of a test task (``task="a"``) or a task file, whose perturbation schedule it runs.
 
-    Observations are float64 arrays (moved from Rust, not copied), actions float64 in [-1, 1].
+    Observations are fresh float64 arrays; actions are float64 in [-1, 1], read in place when they
+    are a contiguous float64 array (anything else array-like is converted).
     ``info`` holds every reward term (``reward_<name>``; they sum to the reward) and
     ``perturbation``: the perturbation that took effect at this step, or None. Episodes are
     truncated after the task's steps (1000 for the built-in envs); nothing terminates them.

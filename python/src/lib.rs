@@ -33,9 +33,17 @@ create_exception!(
     "An error of Limber's, with its one-line message."
 );
 
-/// Any error of the library crates as a `LimberError` with its whole message chain on one line.
+/// Any error of the library crates as a `LimberError`: its message, then each cause that the
+/// message does not already say, on one line.
 fn err(e: impl Into<anyhow::Error>) -> PyErr {
-    LimberError::new_err(format!("{:#}", e.into()))
+    let e = e.into();
+    let mut line = e.to_string();
+    for cause in e.chain().skip(1).map(|c| c.to_string()) {
+        if !line.contains(&cause) {
+            line = format!("{line}: {cause}");
+        }
+    }
+    LimberError::new_err(line)
 }
 
 fn parse<T: std::str::FromStr>(what: &str, s: &str) -> PyResult<T>
@@ -219,19 +227,24 @@ impl PyEnv {
         self.env.observation_layout().to_vec()
     }
 
-    /// Steps `n` uniformly random actions in Rust alone and returns the seconds it took: the
-    /// baseline of the Python wrapper's overhead (`python/bench/step.py`).
-    fn bench_steps(&mut self, py: Python<'_>, n: usize, seed: u64) -> PyResult<f64> {
+    /// Resets with `seed`, steps the rows of `actions` in Rust alone and returns the seconds the
+    /// steps took: the baseline of the Python wrapper's cost (`python/bench/step.py` steps the same
+    /// actions from Python, so both follow the same trajectory).
+    fn bench_steps(&mut self, py: Python<'_>, actions: PyReadonlyArray2<'_, f64>, seed: u64) -> PyResult<f64> {
+        let actions = actions.as_array().to_owned();
+        if actions.ncols() != self.env.act_dim() {
+            return Err(LimberError::new_err(format!(
+                "bench_steps: actions of {} values, the env takes {}",
+                actions.ncols(),
+                self.env.act_dim()
+            )));
+        }
         let env = &mut self.env;
         py.detach(|| {
-            use rand::{Rng, SeedableRng};
-            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
             env.reset(seed)?;
-            let mut action = vec![0.0; env.act_dim()];
             let clock = std::time::Instant::now();
-            for _ in 0..n {
-                action.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
-                std::hint::black_box(env.step(&action)?);
+            for a in actions.rows() {
+                std::hint::black_box(env.step(a.as_slice().expect("rows of an owned array"))?);
             }
             Ok(clock.elapsed().as_secs_f64())
         })

@@ -3,6 +3,8 @@
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -47,6 +49,35 @@ def test_the_ray_eval_gives_the_serial_table_and_resumes(serial, tmp_path, local
     # Run again: everything is in the folder, nothing runs.
     rows, nodes = limber_ray.evaluate(tmp_path, progress=lambda m: None, **TABLE)
     assert rows == serial[0] and nodes == {}
+
+
+def test_a_killed_driver_resumes_to_the_serial_table(serial, tmp_path):
+    """`python -m limber.ray eval` killed (SIGKILL) once its first rollout is stored, then run
+    again: the table is the serial one and the stored rollouts are not run again."""
+    args = ["--config", str(SMALL), "--tasks", "ak", "--methods", "mb,gbac", "--seeds", "2", "--json"]
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "limber.ray", "eval", *args, "--out", str(tmp_path)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    rollouts = tmp_path / "rollouts"
+    deadline = time.time() + 300
+    while not (rollouts.is_dir() and any(rollouts.glob("*.json"))):
+        assert driver.poll() is None and time.time() < deadline, "the driver ended before a rollout was stored"
+        time.sleep(0.01)
+    driver.kill()
+    driver.wait()
+    # The killed driver's local Ray goes with it; make sure nothing of it is left.
+    subprocess.run([sys.executable, "-m", "ray.scripts.scripts", "stop", "--force"], capture_output=True)
+    stored = len(list(rollouts.glob("*.json")))
+    assert 0 < stored < 8
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        rows, nodes = limber_ray.evaluate(tmp_path, progress=lambda m: None, **TABLE)
+    finally:
+        ray.shutdown()
+    assert rows == serial[0]
+    assert sum(nodes.values()) == 8 - stored
 
 
 def _workers(name):
