@@ -3,8 +3,9 @@
 //! of 40 held-out tasks × 10 trials (seed 2, never the reported test seed 1001).
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
-//! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR` and
-//! `AUGMENT` (0/1) in the environment; defaults are the quick preset's. A run folder
+//! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR`,
+//! `AUGMENT` (0/1) and `TEST` (1: score on the quick experiment's test tasks, seed 1001) in the
+//! environment; defaults are the quick preset's. A run folder
 //! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
 
 use imitate::demos::{Dataset, Recipe};
@@ -30,11 +31,13 @@ fn main() {
         expert: ExpertConfig::default(),
     };
     let train_data = Dataset::cached(&dir.join("train.safetensors"), &recipe(Split::Train, 1, 100, 4), |_| {}).unwrap();
-    let validation = Dataset::cached(
-        &dir.join("validation.safetensors"),
-        &recipe(Split::Test, 2, 40, 5),
-        |_| {},
-    )
+    // `TEST=1`: score on the quick experiment's test tasks instead (seed 1001, 150 tasks), once a
+    // setting has been chosen on the validation set.
+    let validation = if env("TEST", 0.0) > 0.5 {
+        Dataset::cached(&dir.join("test.safetensors"), &recipe(Split::Test, 1001, 150, 5), |_| {})
+    } else {
+        Dataset::cached(&dir.join("validation.safetensors"), &recipe(Split::Test, 2, 40, 5), |_| {})
+    }
     .unwrap();
     let policy = PolicyConfig {
         inner_lr: a.get(4).map_or(0.01, |s| s.parse().expect("inner lr")),
