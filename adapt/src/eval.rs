@@ -420,6 +420,16 @@ impl Plan<'_> {
         Ok(models)
     }
 
+    /// The model `name` of this table (needed or not), if it has one.
+    pub fn model(&self, name: &str) -> Result<Option<ModelJob>, EvalError> {
+        for job in self.jobs() {
+            if job.model.as_deref() == Some(name) {
+                return self.model_job(job.task, job.method);
+            }
+        }
+        Ok(None)
+    }
+
     /// A model's run folder in the eval folder.
     pub fn model_dir(&self, name: &str) -> PathBuf {
         self.spec.dir.join("models").join(name)

@@ -34,9 +34,17 @@ fn main() {
     // `TEST=1`: score on the quick experiment's test tasks instead (seed 1001, 150 tasks), once a
     // setting has been chosen on the validation set.
     let validation = if env("TEST", 0.0) > 0.5 {
-        Dataset::cached(&dir.join("test.safetensors"), &recipe(Split::Test, 1001, 150, 5), |_| {})
+        Dataset::cached(
+            &dir.join("test.safetensors"),
+            &recipe(Split::Test, 1001, 150, 5),
+            |_| {},
+        )
     } else {
-        Dataset::cached(&dir.join("validation.safetensors"), &recipe(Split::Test, 2, 40, 5), |_| {})
+        Dataset::cached(
+            &dir.join("validation.safetensors"),
+            &recipe(Split::Test, 2, 40, 5),
+            |_| {},
+        )
     }
     .unwrap();
     let policy = PolicyConfig {

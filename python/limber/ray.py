@@ -73,9 +73,9 @@ def evaluate(out, *, address=None, progress=print, **eval_args):
     the Ray already initialized, or starts a local one. Returns eval.json's rows and, per Ray node
     id, how many rollouts ran there (also in ``OUT/ray.json``)."""
     args = {"out": str(out), **{k: v for k, v in eval_args.items() if v is not None}}
-    for key in ("config",):
-        if key in args:
-            args[key] = str(Path(args[key]).resolve())
+    # Workers may start elsewhere: files by absolute path.
+    if "config" in args:
+        args["config"] = str(Path(args["config"]).resolve())
     if "task_files" in args:
         args["task_files"] = [str(Path(f).resolve()) for f in args["task_files"]]
     ev = Eval(**args)
@@ -90,20 +90,22 @@ def evaluate(out, *, address=None, progress=print, **eval_args):
     for name in ev.models():
         have = _files(models_dir / name) if (models_dir / name).is_dir() else {}
         trained[name] = _train.remote(args, name, have)
-    pending = {}
+    # Every result is written as soon as it arrives, so a killed driver loses nothing finished.
+    pending = {ref: ("model", name) for name, ref in trained.items()}
     for file, model in ev.missing():
-        pending[_rollout.remote(args, file, trained[model] if model else None)] = file
-    for name, ref in trained.items():
-        # Kept in the run folder as the serial eval keeps its models (ray.get waits for the slowest).
-        _write(models_dir / name, ray.get(ref))
-        progress(f"model {name}")
+        pending[_rollout.remote(args, file, trained[model] if model else None)] = ("rollout", file)
     nodes = {}
     while pending:
         done, _ = ray.wait(list(pending), num_returns=1)
-        file = pending.pop(done[0])
-        text, node = ray.get(done[0])
-        progress(ev.store(file, text))
-        nodes[node] = nodes.get(node, 0) + 1
+        kind, what = pending.pop(done[0])
+        if kind == "model":
+            # Kept in the run folder as the serial eval keeps its models.
+            _write(models_dir / what, ray.get(done[0]))
+            progress(f"model {what}")
+        else:
+            text, node = ray.get(done[0])
+            progress(ev.store(what, text))
+            nodes[node] = nodes.get(node, 0) + 1
     rows = json.loads(ev.report())
     report = {"seconds": round(time.time() - clock, 1), "rollouts_per_node": nodes}
     (Path(out) / "ray.json").write_text(json.dumps(report, indent=1) + "\n")

@@ -636,11 +636,9 @@ impl PyEval {
     fn train(&self, py: Python<'_>, name: &str, dir: PathBuf) -> PyResult<()> {
         let plan = self.spec.plan().map_err(err)?;
         let job = plan
-            .models()
+            .model(name)
             .map_err(err)?
-            .into_iter()
-            .find(|m| m.name == name)
-            .ok_or_else(|| LimberError::new_err(format!("eval: no model {name} is needed")))?;
+            .ok_or_else(|| LimberError::new_err(format!("eval: no model {name} in this table")))?;
         py.detach(|| job.run(&dir).map(|_| ())).map_err(err)
     }
 
