@@ -140,6 +140,14 @@ impl<T: Float> Tensor<T> {
                 .collect();
             return Self::from_vec(data, self.shape());
         }
+        if other.rows == 1 && other.cols == self.cols && self.cols > 1 {
+            // A row broadcast over every row (a bias): row by row, so it vectorizes.
+            let mut data = Vec::with_capacity(self.data.len());
+            for row in self.data.chunks_exact(self.cols) {
+                data.extend(row.iter().zip(other.data.iter()).map(|(&a, &b)| f(a, b)));
+            }
+            return Self::from_vec(data, self.shape());
+        }
         let shape = broadcast_shape(self.shape(), other.shape());
         let (ar, ac) = strides(self.shape());
         let (br, bc) = strides(other.shape());
@@ -192,6 +200,13 @@ impl<T: Float> Tensor<T> {
         );
         let (sr, sc) = strides(shape);
         let mut out = vec![T::zero(); shape.0 * shape.1];
+        if shape == (1, self.cols) {
+            // Column sums (a bias gradient): the same additions in the same order, row by row.
+            for row in self.data.chunks_exact(self.cols) {
+                out.iter_mut().zip(row).for_each(|(o, &x)| *o = *o + x);
+            }
+            return Self::from_vec(out, shape);
+        }
         for r in 0..self.rows {
             for c in 0..self.cols {
                 let o = &mut out[r * sr + c * sc];
@@ -308,4 +323,31 @@ pub fn broadcast_shape(a: Shape, b: Shape) -> Shape {
 /// Row and column strides of a row-major tensor of `shape`, 0 along a size-1 (broadcast) dimension.
 fn strides((rows, cols): Shape) -> (usize, usize) {
     (if rows == 1 { 0 } else { cols }, if cols == 1 { 0 } else { 1 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The row-broadcast and column-sum fast paths give what the definitions say, element by element.
+    #[test]
+    fn a_bias_row_broadcasts_and_column_sums_match_their_definitions() {
+        let x = Tensor::<f64>::from_fn((5, 3), |r, c| (r * 3 + c) as f64 * 0.7 - 2.0);
+        let b = Tensor::<f64>::from_fn((1, 3), |_, c| c as f64 + 0.25);
+        let y = x.zip(&b, |a, b| a - 2.0 * b);
+        for r in 0..5 {
+            for c in 0..3 {
+                assert_eq!(y.get(r, c), x.get(r, c) - 2.0 * b.get(0, c));
+            }
+        }
+        // Broadcasting the other way round (a row on the left) still works.
+        let z = b.zip(&x, |a, b| a - b);
+        assert_eq!(z.shape(), (5, 3));
+        assert_eq!(z.get(4, 2), b.get(0, 2) - x.get(4, 2));
+        let s = x.sum_to((1, 3));
+        for c in 0..3 {
+            assert_eq!(s.get(0, c), (0..5).fold(0.0, |acc, r| acc + x.get(r, c)));
+        }
+        assert_eq!(x.sum_to((5, 1)).get(2, 0), x.get(2, 0) + x.get(2, 1) + x.get(2, 2));
+    }
 }
