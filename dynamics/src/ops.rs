@@ -477,10 +477,7 @@ impl<T: Float> Var<T> {
         if from == shape {
             return self.clone();
         }
-        Var::from_op(
-            Tensor::from_vec(self.value().to_vec(), shape),
-            Op::Reshape(self.clone()),
-        )
+        Var::from_op(self.value().reshaped(shape), Op::Reshape(self.clone()))
     }
 
     /// Normalizes each row to zero mean and unit variance (a composite of the ops above).

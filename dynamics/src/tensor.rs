@@ -99,6 +99,22 @@ impl<T: Float> Tensor<T> {
         self.data.to_vec()
     }
 
+    /// The same data seen as another shape of as many elements: shares the storage, copies nothing.
+    pub fn reshaped(&self, (rows, cols): Shape) -> Self {
+        assert_eq!(
+            rows * cols,
+            self.data.len(),
+            "reshape {:?} to {:?}",
+            self.shape(),
+            (rows, cols)
+        );
+        Self {
+            rows,
+            cols,
+            data: self.data.clone(),
+        }
+    }
+
     /// The data, copied only if the storage is shared.
     pub fn into_vec(self) -> Vec<T> {
         Arc::try_unwrap(self.data).unwrap_or_else(|shared| shared.to_vec())
