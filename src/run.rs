@@ -577,9 +577,14 @@ pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
 }
 
 /// Runs the eval (whatever its folder does not hold yet) and writes `eval.md`, `eval.json` and
-/// the charts; returns the Markdown table and the JSON rows.
+/// the charts, holding the folder's lock; returns the Markdown table and the JSON rows.
 pub fn eval_files(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_json::Value)> {
     let _lock = RunLock::acquire(&spec.dir)?;
+    eval_files_locked(spec)
+}
+
+/// [`eval_files`] for a caller that already holds the folder's lock (the Ray driver).
+pub fn eval_files_locked(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_json::Value)> {
     let clock = std::time::Instant::now();
     let bar = bar();
     bar.set_length(0);

@@ -130,6 +130,9 @@ class Eval:
         seeds: int = 3,
         seed: Optional[int] = None,
     ) -> None: ...
+    def lock(self) -> None:
+        """Takes OUT's lock (another writer is refused) until ``unlock()`` or this object goes."""
+    def unlock(self) -> None: ...
     def models(self) -> list[str]:
         """The models the missing rollouts need (folders under ``OUT/models/``)."""
     def missing(self) -> list[tuple[str, Optional[str]]]:

@@ -79,6 +79,8 @@ def evaluate(out, *, address=None, progress=print, **eval_args):
     if "task_files" in args:
         args["task_files"] = [str(Path(f).resolve()) for f in args["task_files"]]
     ev = Eval(**args)
+    # The driver is the folder's one writer, as `limber eval` is while it runs.
+    ev.lock()
     if not ray.is_initialized():
         # A local Ray without its dashboard starts in seconds; a cluster's address is used as is.
         ray.init(address=address, log_to_driver=False, include_dashboard=False if address is None else None)
@@ -109,6 +111,7 @@ def evaluate(out, *, address=None, progress=print, **eval_args):
     rows = json.loads(ev.report())
     report = {"seconds": round(time.time() - clock, 1), "rollouts_per_node": nodes}
     (Path(out) / "ray.json").write_text(json.dumps(report, indent=1) + "\n")
+    ev.unlock()
     return rows, nodes
 
 

@@ -577,6 +577,8 @@ impl PyPlanner {
 #[pyclass(module = "limber._limber", name = "Eval", frozen)]
 struct PyEval {
     spec: EvalSpec,
+    /// The run folder's lock, once `lock()` took it (held until this object goes).
+    lock: std::sync::Mutex<Option<adapt::runlock::RunLock>>,
 }
 
 #[pymethods]
@@ -613,7 +615,25 @@ impl PyEval {
             out,
         })
         .map_err(err)?;
-        Ok(Self { spec })
+        Ok(Self {
+            spec,
+            lock: std::sync::Mutex::new(None),
+        })
+    }
+
+    /// Takes the run folder's lock, as `limber eval` does while it writes: another writer of
+    /// OUT is refused (naming this process) until this `Eval` is dropped or `unlock()`ed.
+    fn lock(&self) -> PyResult<()> {
+        let mut held = self.lock.lock().expect("the lock's mutex");
+        if held.is_none() {
+            *held = Some(adapt::runlock::RunLock::acquire(&self.spec.dir).map_err(err)?);
+        }
+        Ok(())
+    }
+
+    /// Gives the run folder's lock back.
+    fn unlock(&self) {
+        *self.lock.lock().expect("the lock's mutex") = None;
     }
 
     /// The models the missing rollouts need, by name (their folders under `OUT/models/`).
@@ -664,9 +684,16 @@ impl PyEval {
     /// Writes eval.md, eval.json and the charts from the cached rollouts exactly as `limber eval`
     /// does (training and running whatever is still missing here), and returns eval.json's rows.
     fn report(&self, py: Python<'_>) -> PyResult<String> {
-        py.detach(|| run::eval_files(&self.spec))
-            .map(|(_, rows)| rows.to_string())
-            .map_err(err)
+        let locked = self.lock.lock().expect("the lock's mutex").is_some();
+        py.detach(|| {
+            if locked {
+                run::eval_files_locked(&self.spec)
+            } else {
+                run::eval_files(&self.spec)
+            }
+        })
+        .map(|(_, rows)| rows.to_string())
+        .map_err(err)
     }
 }
 

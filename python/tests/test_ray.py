@@ -51,6 +51,21 @@ def test_the_ray_eval_gives_the_serial_table_and_resumes(serial, tmp_path, local
     assert rows == serial[0] and nodes == {}
 
 
+def test_the_driver_is_the_folders_one_writer(tmp_path):
+    from limber import Eval
+
+    ev = Eval(str(tmp_path), **TABLE)
+    ev.lock()
+    binary = os.environ.get("LIMBER_BIN", str(Path(__file__).resolve().parents[2] / "target/release/limber"))
+    p = subprocess.run(
+        [binary, "eval", "--config", str(SMALL), "--tasks", "a", "--methods", "mb", "--seeds", "1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode != 0 and f"in use by process {os.getpid()}" in p.stderr, p.stderr
+    ev.unlock()
+
+
 def test_a_killed_driver_resumes_to_the_serial_table(serial, tmp_path):
     """`python -m limber.ray eval` killed (SIGKILL) once its first rollout is stored, then run
     again: the table is the serial one and the stored rollouts are not run again."""
