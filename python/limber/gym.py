@@ -53,11 +53,9 @@ class LimberEnv(gymnasium.Env):
         episode = seed if seed is not None else int(self.np_random.integers(_SEED_RANGE))
         return self._env.reset(episode), {"perturbation": None}
 
-        # Rust returns Gymnasium's 5-tuple itself: bound here, a step is one call with no Python
-        # frame in between (the wrapper's whole cost: python/bench/step.py).
-        self.step = self._env.step
-
     def step(self, action):
+        # Rust builds Gymnasium's whole 5-tuple; this frame is the wrapper's only Python (binding
+        # the Rust method on the instance instead measured slower: python/bench/step.py).
         return self._env.step(action)
 
     def render(self):
