@@ -224,13 +224,7 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
     let mut cfg: Config = ck.meta("config")?;
     let task = match &spec.task {
         Some(t) => t.clone(),
-        None => Task {
-            env: learner.arch.env,
-            description: Some("no perturbation".into()),
-            steps: None,
-            mjcf: None,
-            schedule: Schedule::Fixed(Perturbation::None),
-        },
+        None => Task::unperturbed(learner.arch.env),
     };
     if task.env != learner.arch.env {
         bail!(

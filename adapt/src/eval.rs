@@ -300,6 +300,16 @@ pub struct Plan<'a> {
 impl EvalSpec {
     /// The plan of the comparison, with what the eval folder already holds.
     pub fn plan(&self) -> Result<Plan<'_>, EvalError> {
+        self.plan_reading(true)
+    }
+
+    /// The plan without reading the folder (every rollout counted missing): enough to run or
+    /// store one job, which would otherwise read every cached rollout each time.
+    pub fn jobs_plan(&self) -> Result<Plan<'_>, EvalError> {
+        self.plan_reading(false)
+    }
+
+    fn plan_reading(&self, read_cache: bool) -> Result<Plan<'_>, EvalError> {
         let tasks = &self.tasks;
         if self.methods.is_empty() || self.seeds == 0 || tasks.is_empty() {
             return Err(EvalError::Spec("no tasks, no methods or no seeds".into()));
@@ -325,7 +335,11 @@ impl EvalSpec {
                     let job = plan.rollout_job(t, method, seed)?;
                     // A finished rollout is kept, so a killed eval (or one run in parts) redoes
                     // nothing.
-                    let cached = Outcome::cached(&self.dir.join(&job.file), &job.key)?.map(|(o, checked)| {
+                    let stored = match read_cache {
+                        true => Outcome::cached(&self.dir.join(&job.file), &job.key)?,
+                        false => None,
+                    };
+                    let cached = stored.map(|(o, checked)| {
                         plan.unchecked += !checked as usize;
                         o
                     });

@@ -65,6 +65,17 @@ impl Task {
         Ok(task)
     }
 
+    /// `env` as built, no perturbation: what a rollout runs when no task is named.
+    pub fn unperturbed(env: EnvKind) -> Self {
+        Self {
+            env,
+            description: Some("no perturbation".into()),
+            steps: None,
+            mjcf: None,
+            schedule: Schedule::Fixed(Perturbation::None),
+        }
+    }
+
     /// Test task (a)–(m) in the same structure.
     pub fn builtin(id: char) -> Option<Self> {
         crate::suite::test_task(id).map(|t| Self {

@@ -12,7 +12,7 @@ use adapt::model::Planning;
 use adapt::oracle::TrueDynamics;
 use dynamics::infer::Precision;
 use envs::render::{Camera, RenderOptions, Renderer, Snapshot};
-use envs::{Env, EnvKind, Perturbation, Schedule, Task};
+use envs::{Env, EnvKind, Task};
 use limber::run::{self, EvalArgs, RolloutSpec};
 use mpc::{PlannerKind, QpConfig};
 use numpy::{
@@ -107,13 +107,7 @@ impl PyEnv {
                 )));
             }
             (Some(t), _) => t,
-            (None, Some(env)) => Task {
-                env,
-                description: Some("no perturbation".into()),
-                steps: None,
-                mjcf: None,
-                schedule: Schedule::Fixed(Perturbation::None),
-            },
+            (None, Some(env)) => Task::unperturbed(env),
             (None, None) => return Err(LimberError::new_err("an env or a task is needed")),
         };
         Ok(Self {
@@ -654,7 +648,7 @@ impl PyEval {
 
     /// Trains model `name` into `dir` (resuming a killed training there).
     fn train(&self, py: Python<'_>, name: &str, dir: PathBuf) -> PyResult<()> {
-        let plan = self.spec.plan().map_err(err)?;
+        let plan = self.spec.jobs_plan().map_err(err)?;
         let job = plan
             .model(name)
             .map_err(err)?
@@ -666,7 +660,7 @@ impl PyEval {
     /// model), and returns what its cache file holds.
     #[pyo3(signature = (file, model_dir = None))]
     fn rollout(&self, py: Python<'_>, file: &str, model_dir: Option<PathBuf>) -> PyResult<String> {
-        let plan = self.spec.plan().map_err(err)?;
+        let plan = self.spec.jobs_plan().map_err(err)?;
         let job = self.job(&plan, file)?;
         let learner = model_dir
             .map(|d| Learner::load(&d.join("checkpoint.safetensors"), None).map(|(l, _)| l))
@@ -677,7 +671,7 @@ impl PyEval {
 
     /// Stores a rollout's outcome in OUT (atomically); returns the progress line.
     fn store(&self, file: &str, text: &str) -> PyResult<String> {
-        let plan = self.spec.plan().map_err(err)?;
+        let plan = self.spec.jobs_plan().map_err(err)?;
         plan.store(self.job(&plan, file)?, text).map_err(err)
     }
 
