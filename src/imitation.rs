@@ -47,6 +47,9 @@ fn reporter(quiet: bool) -> impl Fn(Progress) + Sync {
             Progress::Demos { split, total } => {
                 *guard = Some(start(total, format!("demonstrations ({split:?})").to_lowercase()))
             }
+            Progress::Rendering { split, total } => {
+                *guard = Some(start(total, format!("rendering frames ({split:?})").to_lowercase()))
+            }
             Progress::Demo => guard.iter().for_each(|b| b.inc(1)),
             Progress::Training {
                 method,
@@ -89,13 +92,15 @@ pub fn demos(exp: &Experiment) -> Result<()> {
 pub fn train(exp: &Experiment, method: Method, size: Option<usize>, quiet: bool) -> Result<()> {
     let report = reporter(quiet);
     let (data, _) = exp.datasets(&report)?;
+    let renderings = exp.config.policy.vision.as_ref().map_or(1, |v| v.renderings);
+    let frames = exp.frames(&data, renderings, &report)?;
     let size = size.unwrap_or(exp.config.data.train_tasks);
     anyhow::ensure!(
         (1..=data.tasks.len()).contains(&size),
         "--size {size}: the dataset has {} tasks",
         data.tasks.len()
     );
-    exp.train(method, size, &data, &report)?;
+    exp.train(method, size, &data, frames.as_ref(), &report)?;
     println!("{}", exp.checkpoint(method, size).display());
     Ok(())
 }

@@ -27,7 +27,7 @@ struct Cli {
 /// Which experiment: a preset or a config file, and its folder.
 #[derive(Args)]
 struct ImitateArgs {
-    /// quick (minutes here) or standard.
+    /// quick (state input, minutes here), standard, or vision (80 × 64 images; give it its own --out).
     #[arg(long, default_value = "quick")]
     preset: String,
     /// A TOML config instead of a preset (the keys of configs/imitate/quick.toml).

@@ -25,6 +25,11 @@ fn temp(name: &str) -> std::path::PathBuf {
 
 /// The quick preset, shrunk to seconds (each `key = ...` line replaced).
 fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
+    tiny_config_of(include_str!("../configs/imitate/quick.toml"), dir)
+}
+
+/// A preset's text shrunk the same way.
+fn tiny_config_of(preset: &str, dir: &std::path::Path) -> std::path::PathBuf {
     let tiny = [
         ("train_tasks", "4"),
         ("demos_per_task", "2"),
@@ -37,7 +42,7 @@ fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
         ("shots", "[1, 2]"),
         ("trials", "2"),
     ];
-    let text: Vec<String> = include_str!("../configs/imitate/quick.toml")
+    let text: Vec<String> = preset
         .lines()
         .map(
             |line| match tiny.iter().find(|(k, _)| line.starts_with(&format!("{k} ="))) {
@@ -107,6 +112,41 @@ fn eval_prints_one_json_line_and_writes_table_and_chart() {
     let (ok, _, stderr) = limber(&args);
     assert!(
         !ok && stderr.lines().count() == 1 && stderr.contains("another config"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn vision_eval_renders_trains_and_scores_every_method() {
+    let dir = temp("vision");
+    let config = tiny_config_of(include_str!("../configs/imitate/vision.toml"), &dir);
+    let out = dir.join("exp");
+    let (ok, stdout, stderr) = limber(&[
+        "imitate",
+        "eval",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    // random + 2 sizes × 4 methods (no attention for images) × 2 shot counts.
+    assert_eq!(rows.len(), 1 + 2 * 4 * 2, "{stdout}");
+    assert!(rows.iter().all(|r| r["method"] != "lstm-attention"));
+    assert!(out.join("models/mil-4.safetensors").exists());
+
+    // A network too small for its convolutions: one line naming the file and the field.
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("width = 80", "width = 4");
+    std::fs::write(&config, text).unwrap();
+    let stderr = demos_fails(&config, &dir.join("other"));
+    assert!(
+        stderr.contains("tiny.toml") && stderr.contains("policy.vision"),
         "{stderr}"
     );
     std::fs::remove_dir_all(&dir).unwrap();

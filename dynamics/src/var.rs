@@ -158,7 +158,24 @@ pub fn grad<T: Float>(output: &Var<T>, wrt: &[Var<T>], create_graph: bool) -> Ve
     let wanted: HashSet<u64> = wrt.iter().map(Var::id).collect();
     let mut grads: HashMap<u64, Var<T>> = HashMap::new();
     grads.insert(output.id(), Var::constant(Tensor::ones(output.shape())));
-    for var in reverse_topological(output) {
+    let order = reverse_topological(output);
+    // Only nodes with a path to some `wrt` are differentiated: a branch that leads elsewhere (a
+    // vision policy's convolutions under an inner step on its MLP) costs nothing.
+    let mut leads: HashSet<u64> = HashSet::new();
+    for var in order.iter().rev() {
+        let feeds = var
+            .0
+            .op
+            .as_ref()
+            .is_some_and(|op| op.inputs().iter().any(|v| leads.contains(&v.id())));
+        if feeds || wanted.contains(&var.id()) {
+            leads.insert(var.id());
+        }
+    }
+    for var in order {
+        if !leads.contains(&var.id()) {
+            continue;
+        }
         let g = if wanted.contains(&var.id()) {
             grads.get(&var.id()).cloned()
         } else {

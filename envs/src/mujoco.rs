@@ -407,6 +407,12 @@ impl Sim {
         global.offheight = global.offheight.max(height as i32);
     }
 
+    /// Turns off multisampling of the offscreen buffer: on a software rasterizer its resolve pass
+    /// costs more than drawing a small scene.
+    pub(crate) fn no_multisampling(&mut self) {
+        self.model_mut().vis_mut().quality.offsamples = 0;
+    }
+
     /// Turns off reflections and, with `shadows` false, shadows: the two extra render passes that
     /// cost most on a software rasterizer. Visual settings only.
     pub(crate) fn cheap_visuals(&mut self, shadows: bool) {

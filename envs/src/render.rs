@@ -345,6 +345,7 @@ impl ReachCamera {
         let sim = reach.sim_mut();
         sim.ensure_offscreen(width, height);
         sim.cheap_visuals(false);
+        sim.no_multisampling();
         let camera = MjvCamera::new_fixed(sim.id(Obj::Camera, "top")?);
         let gl = MjRenderer::builder()
             .width(width as u32)

@@ -66,7 +66,7 @@ fn main() {
     };
     let path = dir.join(format!("{method}-{tasks}.safetensors"));
     let clock = std::time::Instant::now();
-    let (trained, losses) = train(method, &policy, &t, &train_data.prefix(tasks), &path, |i, l| {
+    let (trained, losses) = train(method, &policy, &t, &train_data.prefix(tasks), None, &path, |i, l| {
         if i % 1000 == 0 {
             eprintln!("{i} {l:.4}");
         }
@@ -79,7 +79,7 @@ fn main() {
         tail.clone().sum::<f32>() / tail.count().max(1) as f32
     );
     for shots in [1, 5] {
-        let hits = imitate::eval::success(&trained, &validation, shots, 10, 0).unwrap();
+        let hits = imitate::eval::success(&trained, &validation, None, shots, 10, 0).unwrap();
         println!(
             "{method} {tasks} tasks {iterations} iterations: {shots}-shot {hits}/{}",
             validation.tasks.len() * 10

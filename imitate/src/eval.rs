@@ -6,9 +6,11 @@
 use crate::demos::Dataset;
 use crate::policy::Context;
 use crate::train::Policy;
+use crate::vision::{self, Frames};
 use dynamics::{no_grad, Tensor, Var};
 use envs::mujoco::MujocoError;
 use envs::reach::{self, Layout, Reach, OBS_DIM, T};
+use envs::render::RenderError;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -36,25 +38,62 @@ pub fn rollout(
     Ok(tips)
 }
 
-/// Successes of `policy` over `trials` trials of each test task, given `shots` demonstrations.
-pub fn success(policy: &Policy, test: &Dataset, shots: usize, trials: usize, seed: u64) -> Result<usize, MujocoError> {
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Mujoco(#[from] MujocoError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error(transparent)]
+    Frames(#[from] crate::train::TrainError),
+}
+
+/// Successes of `policy` over `trials` trials of each test task, given `shots` demonstrations
+/// (a vision policy: their `frames`, and every trial step rendered as it goes).
+pub fn success(
+    policy: &Policy,
+    test: &Dataset,
+    frames: Option<&Frames>,
+    shots: usize,
+    trials: usize,
+    seed: u64,
+) -> Result<usize, EvalError> {
     let net = &policy.network;
-    let per_task: Vec<Result<usize, MujocoError>> = (0..test.tasks.len())
+    let frames = crate::train::check_frames(net, frames, "the test frames")?;
+    let k = test.recipe.demos_per_task;
+    let per_task: Vec<Result<usize, EvalError>> = (0..test.tasks.len())
         .into_par_iter()
         .map(|t| {
-            let demos: Vec<_> = test.of_task(t)[..shots].iter().map(|d| policy.demo(d)).collect();
-            let phi = net.adapt(&policy.params.vars, &demos, false);
+            let demos: Vec<_> = (t * k..t * k + shots)
+                .map(|i| policy.demo(&test.demos[i], frames.map(|f| &f.demos[i][0].pixels[..])))
+                .collect();
+            let theta = &policy.params.vars;
+            let prepared = net.prepare(theta, &demos);
+            let phi = net.adapt(theta, &prepared, false);
             let _g = no_grad();
-            let context: Context = net.context(&phi, &demos);
+            let context: Context = net.context(&phi, &prepared);
             let mut env = Reach::new()?;
             let mut hits = 0;
             for trial in 0..trials {
                 let layout = trial_layout(seed, test, t, trial);
+                let mut failed = None;
                 let tips = rollout(&mut env, &layout, |o| {
-                    let x = Tensor::from_vec(o.iter().map(|&v| v as f32).collect(), (1, OBS_DIM));
-                    let a = net.act(&phi, &Var::constant(policy.normalizer.normalize(&x)), &context);
+                    let row: Vec<f32> = o.iter().map(|&v| v as f32).collect();
+                    let image = frames.and_then(|f| {
+                        let pixels =
+                            vision::with_camera(f.width, f.height, |cam| vision::frame(cam, &test.tasks[t], &row));
+                        pixels
+                            .map_err(|e| failed = Some(e))
+                            .ok()
+                            .map(|p| Var::constant(Tensor::from_vec(vision::to_unit(&p), (1, f.frame_len()))))
+                    });
+                    let x = Var::constant(policy.observation(&Tensor::from_vec(row, (1, OBS_DIM))));
+                    let a = net.act(&phi, &net.observe(&phi, &x, image.as_ref()), &context);
                     [a.value().get(0, 0) as f64, a.value().get(0, 1) as f64]
                 })?;
+                if let Some(e) = failed {
+                    return Err(e.into());
+                }
                 hits += usize::from(reach::reached(&tips, layout.targets[test.tasks[t].goal]));
             }
             Ok(hits)

@@ -8,11 +8,13 @@ use crate::domain::Split;
 use crate::expert::ExpertConfig;
 use crate::policy::{Method, PolicyConfig};
 use crate::train::{self, Policy, TrainConfig, TrainError};
+use crate::vision::Frames;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 pub const QUICK: &str = include_str!("../../configs/imitate/quick.toml");
 pub const STANDARD: &str = include_str!("../../configs/imitate/standard.toml");
+pub const VISION: &str = include_str!("../../configs/imitate/vision.toml");
 
 /// Where the demonstrations come from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,7 +56,7 @@ pub struct ImitateConfig {
 pub enum ExperimentError {
     #[error("{source_name}: {message}")]
     Config { source_name: String, message: String },
-    #[error("unknown preset '{0}' (expected quick or standard)")]
+    #[error("unknown preset '{0}' (expected quick, standard or vision)")]
     Preset(String),
     #[error(transparent)]
     Demo(#[from] DemoError),
@@ -62,6 +64,10 @@ pub enum ExperimentError {
     Train(#[from] TrainError),
     #[error(transparent)]
     Mujoco(#[from] envs::mujoco::MujocoError),
+    #[error(transparent)]
+    Eval(#[from] crate::eval::EvalError),
+    #[error(transparent)]
+    Render(#[from] envs::render::RenderError),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
 }
@@ -71,6 +77,7 @@ impl ImitateConfig {
         match name {
             "quick" => Self::from_toml(QUICK, "preset quick"),
             "standard" => Self::from_toml(STANDARD, "preset standard"),
+            "vision" => Self::from_toml(VISION, "preset vision"),
             other => Err(ExperimentError::Preset(other.into())),
         }
     }
@@ -85,7 +92,25 @@ impl ImitateConfig {
         if c.domain != crate::demos::DOMAIN {
             return Err(error(format!("domain '{}' is not known (expected 'reach')", c.domain)));
         }
-        let checks: [(&str, bool); 8] = [
+        let vision_ok = c.policy.vision.as_ref().is_none_or(|v| {
+            v.width >= 8
+                && v.height >= 8
+                && v.filters >= 1
+                && v.layers >= 1
+                && v.kernel >= 1
+                && v.stride >= 1
+                && v.renderings >= 1
+        });
+        let attention = c.eval.methods.contains(&Method::LstmAttention);
+        let checks: [(&str, bool); 10] = [
+            (
+                "policy.vision: width and height must be at least 8, the other sizes at least 1",
+                vision_ok,
+            ),
+            (
+                "eval.methods: lstm-attention is for state input only (policy.vision is set)",
+                !(attention && c.policy.vision.is_some()),
+            ),
             ("data.demos_per_task must be at least 2", c.data.demos_per_task >= 2),
             ("data.test_tasks must be at least 1", c.data.test_tasks >= 1),
             ("train.iterations must be at least 1", c.train.iterations >= 1),
@@ -147,6 +172,11 @@ pub enum Progress<'a> {
         total: usize,
     },
     Demo,
+    /// Frames of a split's demonstrations being rendered (each done is a `Demo`).
+    Rendering {
+        split: Split,
+        total: usize,
+    },
     Training {
         method: Method,
         size: usize,
@@ -184,6 +214,40 @@ impl Experiment {
         ))
     }
 
+    /// The frames of `data`'s demonstrations if the policy reads images (rendered, not stored:
+    /// they are a deterministic function of the dataset), `renderings` of each.
+    pub fn frames(
+        &self,
+        data: &Dataset,
+        renderings: usize,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<Option<Frames>, ExperimentError> {
+        let Some(v) = &self.config.policy.vision else {
+            return Ok(None);
+        };
+        progress(Progress::Rendering {
+            split: data.recipe.split,
+            total: data.demos.len(),
+        });
+        let seed = self.config.train.seed;
+        let f = Frames::render(data, v.width, v.height, renderings, seed, || progress(Progress::Demo))?;
+        Ok(Some(f))
+    }
+
+    /// Both datasets' frames (training: every rendering; test: as demonstrated), if any.
+    pub fn all_frames(
+        &self,
+        train_data: &Dataset,
+        test: &Dataset,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(Option<Frames>, Option<Frames>), ExperimentError> {
+        let renderings = self.config.policy.vision.as_ref().map_or(1, |v| v.renderings);
+        Ok((
+            self.frames(train_data, renderings, progress)?,
+            self.frames(test, 1, progress)?,
+        ))
+    }
+
     pub fn checkpoint(&self, method: Method, size: usize) -> PathBuf {
         self.dir.join("models").join(format!("{method}-{size}.safetensors"))
     }
@@ -194,6 +258,7 @@ impl Experiment {
         method: Method,
         size: usize,
         data: &Dataset,
+        frames: Option<&Frames>,
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<Policy, ExperimentError> {
         let path = self.checkpoint(method, size);
@@ -211,6 +276,7 @@ impl Experiment {
             &self.config.policy,
             &self.config.train,
             &data.prefix(size),
+            frames,
             &path,
             |i, l| progress(Progress::Iteration(i, l)),
         )?;
@@ -221,6 +287,7 @@ impl Experiment {
     pub fn run(&self, progress: &(dyn Fn(Progress) + Sync)) -> Result<Vec<Row>, ExperimentError> {
         let (train_data, test) = self.datasets(progress)?;
         let c = &self.config;
+        let mut frames = None;
         let trials = test.tasks.len() * c.eval.trials;
         let rows_dir = self.dir.join("rows");
         std::fs::create_dir_all(&rows_dir).map_err(|source| ExperimentError::Io {
@@ -261,11 +328,16 @@ impl Experiment {
                 let mut policy: Option<Policy> = None;
                 for &shots in &c.eval.shots {
                     cached(format!("{method}-{size}-{shots}"), &mut || {
+                        if frames.is_none() {
+                            frames = Some(self.all_frames(&train_data, &test, progress)?);
+                        }
+                        let (train_frames, test_frames) = frames.as_ref().expect("rendered");
                         if policy.is_none() {
-                            policy = Some(self.train(method, size, &train_data, progress)?);
+                            policy = Some(self.train(method, size, &train_data, train_frames.as_ref(), progress)?);
                         }
                         let p = policy.as_ref().expect("trained");
-                        let hits = crate::eval::success(p, &test, shots, c.eval.trials, c.eval.seed)?;
+                        let hits =
+                            crate::eval::success(p, &test, test_frames.as_ref(), shots, c.eval.trials, c.eval.seed)?;
                         Ok(Row {
                             method: method.name().into(),
                             shots,
@@ -312,7 +384,7 @@ mod tests {
 
     #[test]
     fn presets_parse_and_bad_values_name_the_field() {
-        for name in ["quick", "standard"] {
+        for name in ["quick", "standard", "vision"] {
             let c = ImitateConfig::preset(name).unwrap();
             assert!(c.eval.sizes.iter().all(|&s| s <= c.data.train_tasks));
         }

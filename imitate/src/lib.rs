@@ -9,3 +9,4 @@ pub mod experiment;
 pub mod expert;
 pub mod policy;
 pub mod train;
+pub mod vision;

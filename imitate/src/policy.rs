@@ -3,9 +3,10 @@
 //! input — the contextual policy (the demonstration's final observation), an LSTM that encodes
 //! the demonstration, and an LSTM whose steps the policy attends over. All share the same MLP
 //! body; all are trained on the same pairs (a demonstration to learn from, another of the same
-//! task to imitate).
+//! task to imitate). With [`VisionConfig`] the observation is an image plus the arm's own state:
+//! a convolution stack with spatial soft-argmax turns each frame into feature points first.
 
-use dynamics::{grad, Axis, Float, Lstm, Params, Tensor, Var};
+use dynamics::{grad, spatial_soft_argmax, Axis, Conv2d, Float, Lstm, Params, Tensor, Var};
 use envs::reach::{ACT_DIM, OBS_DIM, T};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -90,7 +91,34 @@ pub struct PolicyConfig {
     pub lstm_hidden: usize,
     /// Size of the LSTM baselines' demonstration encoding.
     pub context: usize,
+    /// Image input instead of the targets' positions (absent: state input).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vision: Option<VisionConfig>,
 }
+
+/// A vision policy's image and convolution stack (thesis B.2.1, reaching: 80 × 64 RGB, three
+/// 3 × 3 convolutions of 30 filters with stride 2), then spatial soft-argmax: two coordinates per
+/// filter, beside the joint angles and the fingertip, are what the MLP body reads. MIL's inner
+/// step adapts the body and the bias transformation, not the convolutions (the reference adapts
+/// them too; here that would run the inner gradient back through every frame's convolutions,
+/// the dominant cost): they are meta-learned, and a frame's features are computed once per task.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionConfig {
+    pub width: usize,
+    pub height: usize,
+    pub filters: usize,
+    pub layers: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    /// Renderings of each training demonstration: the first as demonstrated, the others turned
+    /// and mirrored at random (training adds the arena's eight symmetries to each in image space).
+    pub renderings: usize,
+}
+
+/// What a vision policy sees of the arm besides the image: the joint angles (cosine, sine) and
+/// the fingertip, the first columns of the state observation.
+pub const VISION_STATE: usize = 6;
 
 impl Default for PolicyConfig {
     fn default() -> Self {
@@ -105,15 +133,19 @@ impl Default for PolicyConfig {
             loss_multiplier: 10.0,
             lstm_hidden: 512,
             context: 64,
+            vision: None,
         }
     }
 }
 
-/// What a demonstration is to a policy: normalized observations (T × OBS) and actions (T × A).
+/// What a demonstration is to a policy: normalized observations (T × OBS; for vision only the
+/// arm's [`VISION_STATE`]) and actions (T × A), and for vision its frames (T × H·W·3 in [0, 1],
+/// NHWC rows). [`Network::prepare`] turns it into what the body reads.
 #[derive(Clone)]
 pub struct Demo<T: Float = f32> {
     pub obs: Var<T>,
     pub actions: Var<T>,
+    pub images: Option<Var<T>>,
 }
 
 /// What the baselines read from the demonstrations before acting (MIL reads nothing: its
@@ -152,12 +184,60 @@ impl Network {
         }
     }
 
+    pub fn vision(&self) -> Option<&VisionConfig> {
+        self.config.vision.as_ref()
+    }
+
+    /// Columns of the normalized observation a demonstration holds.
+    pub fn obs_dim(&self) -> usize {
+        if self.vision().is_some() {
+            VISION_STATE
+        } else {
+            OBS_DIM
+        }
+    }
+
+    /// Columns of what the body reads per step: the observation, or for vision the image's
+    /// feature points (x, y per filter) and the arm's state.
+    fn feature_dim(&self) -> usize {
+        match self.vision() {
+            None => OBS_DIM,
+            Some(v) => 2 * v.filters + VISION_STATE,
+        }
+    }
+
+    /// The convolutions' geometries, input first ('same' padding).
+    fn convs(&self) -> Vec<Conv2d> {
+        let Some(v) = self.vision() else { return vec![] };
+        let (mut height, mut width, mut channels) = (v.height, v.width, 3);
+        (0..v.layers)
+            .map(|_| {
+                let c = Conv2d {
+                    height,
+                    width,
+                    channels,
+                    kernel: (v.kernel, v.kernel),
+                    stride: v.stride,
+                    padding: v.kernel / 2,
+                };
+                (height, width) = c.out_hw();
+                channels = v.filters;
+                c
+            })
+            .collect()
+    }
+
+    /// Parameters before the convolutions' (which come last): those MIL's inner step adapts.
+    fn n_before_conv(&self) -> usize {
+        self.param_shapes().len() - 2 * self.convs().len()
+    }
+
     fn body_inputs(&self) -> usize {
-        OBS_DIM
+        self.feature_dim()
             + self.bias_transform()
             + match self.method {
                 Method::Mil | Method::MilNoBt => 0,
-                Method::Contextual => OBS_DIM,
+                Method::Contextual => self.feature_dim(),
                 Method::Lstm | Method::LstmAttention => self.config.context,
             }
     }
@@ -170,8 +250,14 @@ impl Network {
     }
 
     fn encoder(&self) -> Option<Lstm> {
-        matches!(self.method, Method::Lstm | Method::LstmAttention)
-            .then(|| Lstm::new(OBS_DIM + ACT_DIM, self.config.lstm_hidden, 1, self.config.context))
+        matches!(self.method, Method::Lstm | Method::LstmAttention).then(|| {
+            Lstm::new(
+                self.feature_dim() + ACT_DIM,
+                self.config.lstm_hidden,
+                1,
+                self.config.context,
+            )
+        })
     }
 
     /// Every parameter's name and shape, in the order `forward` reads them.
@@ -197,32 +283,43 @@ impl Network {
             );
         }
         if self.method == Method::LstmAttention {
-            out.push(("query.weight".into(), (OBS_DIM, self.config.context)));
+            out.push(("query.weight".into(), (self.feature_dim(), self.config.context)));
+        }
+        let filters = self.vision().map_or(0, |v| v.filters);
+        for (i, c) in self.convs().into_iter().enumerate() {
+            out.push((format!("conv.{i}.weight"), (c.patch(), filters)));
+            out.push((format!("conv.{i}.bias"), (1, filters)));
         }
         out
     }
 
     /// Glorot weights, zero biases and bias transformation, the LSTM's own init.
     pub fn init<T: Float>(&self, rng: &mut impl Rng) -> Params<T> {
-        let mut named = Vec::new();
-        for (name, shape) in self.param_shapes() {
-            if name.starts_with("encoder.") {
-                continue;
-            }
-            let value = if name.ends_with("weight") {
-                dynamics::nn::glorot_uniform(rng, shape)
-            } else {
-                Tensor::zeros(shape)
-            };
-            named.push((name, value));
+        let shapes = self.param_shapes();
+        let mut values: Vec<Option<Tensor<T>>> = shapes
+            .iter()
+            .map(|(name, shape)| {
+                (!name.starts_with("encoder.")).then(|| {
+                    if name.ends_with("weight") {
+                        dynamics::nn::glorot_uniform(rng, *shape)
+                    } else {
+                        Tensor::zeros(*shape)
+                    }
+                })
+            })
+            .collect();
+        // The encoder's own init, drawn after the rest, fills its (contiguous) slots.
+        let mut encoder = self.encoder().map(|l| l.init::<T>(rng).values()).into_iter().flatten();
+        for v in values.iter_mut().filter(|v| v.is_none()) {
+            *v = encoder.next();
         }
-        if let Some(lstm) = self.encoder() {
-            let p = lstm.init::<T>(rng);
-            let at = named.len() - usize::from(self.method == Method::LstmAttention);
-            let enc: Vec<_> = p.names.iter().map(|n| format!("encoder.{n}")).zip(p.values()).collect();
-            named.splice(at..at, enc);
-        }
-        Params::new(named)
+        Params::new(
+            shapes
+                .into_iter()
+                .zip(values)
+                .map(|((name, _), v)| (name, v.expect("every parameter initialized")))
+                .collect(),
+        )
     }
 
     fn n_body(&self) -> usize {
@@ -278,6 +375,33 @@ impl Network {
         Var::concat(&outs, Axis::Rows)
     }
 
+    /// What the body reads per step from normalized observations `obs` (rows × obs_dim) and, for
+    /// vision, their frames: the observations themselves, or the frames' feature points beside them.
+    pub fn observe<T: Float>(&self, p: &[Var<T>], obs: &Var<T>, images: Option<&Var<T>>) -> Var<T> {
+        let Some(v) = self.vision() else { return obs.clone() };
+        let mut x = images.expect("a vision policy reads images").clone();
+        let convs = self.convs();
+        let at = self.n_before_conv();
+        for (i, c) in convs.iter().enumerate() {
+            x = c.forward(&x, &p[at + 2 * i], &p[at + 2 * i + 1]).relu();
+        }
+        let (h, w) = convs.last().expect("at least one convolution").out_hw();
+        Var::concat(&[spatial_soft_argmax(&x, h, w, v.filters), obs.clone()], Axis::Cols)
+    }
+
+    /// `demos` as the body reads them (see [`Network::observe`]); `adapt`, `context` and `loss`
+    /// take prepared demonstrations.
+    pub fn prepare<T: Float>(&self, p: &[Var<T>], demos: &[Demo<T>]) -> Vec<Demo<T>> {
+        demos
+            .iter()
+            .map(|d| Demo {
+                obs: self.observe(p, &d.obs, d.images.as_ref()),
+                actions: d.actions.clone(),
+                images: None,
+            })
+            .collect()
+    }
+
     /// What the policy reads from `demos` with parameters `p`.
     pub fn context<T: Float>(&self, p: &[Var<T>], demos: &[Demo<T>]) -> Context<T> {
         match self.method {
@@ -320,7 +444,9 @@ impl Network {
                 let k = finals.shape().0;
                 let outs: Vec<Var<T>> = (0..k)
                     .map(|j| {
-                        let c = finals.slice(Axis::Rows, j, j + 1).broadcast_to((rows, OBS_DIM));
+                        let c = finals
+                            .slice(Axis::Rows, j, j + 1)
+                            .broadcast_to((rows, self.feature_dim()));
                         self.body(p, &Var::concat(&[obs.clone(), c], Axis::Cols), inner)
                     })
                     .collect();
@@ -334,7 +460,7 @@ impl Network {
                 self.body(p, &Var::concat(&[obs.clone(), c], Axis::Cols), inner)
             }
             Context::Memory(m) => {
-                let q = obs.matmul(p.last().expect("query weight"));
+                let q = obs.matmul(&p[self.n_before_conv() - 1]);
                 let scores = q
                     .matmul_t(m, false, true)
                     .mul_scalar(T::c(1.0 / (self.config.context as f64).sqrt()));
@@ -358,31 +484,33 @@ impl Network {
             .mul_scalar(T::c(m * m / n))
     }
 
-    /// The parameters the policy acts with after seeing `demos`: for MIL, `inner_steps` clipped
-    /// gradient steps on their loss (the gradient averaged over the demonstrations; differentiable
-    /// in `theta` with `create_graph`); the others act with `theta` itself.
+    /// The parameters the policy acts with after seeing (prepared) `demos`: for MIL, `inner_steps`
+    /// clipped gradient steps on their loss (the gradient averaged over the demonstrations;
+    /// differentiable in `theta` with `create_graph`; a vision policy's convolutions stay); the
+    /// others act with `theta` itself.
     pub fn adapt<T: Float>(&self, theta: &[Var<T>], demos: &[Demo<T>], create_graph: bool) -> Vec<Var<T>> {
         if !self.method.is_mil() {
             return theta.to_vec();
         }
         let (alpha, clip) = (T::c(self.config.inner_lr), T::c(self.config.inner_clip));
+        let n = self.n_before_conv();
         let mut phi = theta.to_vec();
         for _ in 0..self.config.inner_steps {
-            let g = grad(&self.loss(&phi, &Context::None, demos, true), &phi, create_graph);
-            phi = phi
-                .iter()
-                .zip(&g)
-                .map(|(p, g)| p.sub_scaled(&g.clip(-clip, clip), alpha))
-                .collect();
+            let g = grad(&self.loss(&phi, &Context::None, demos, true), &phi[..n], create_graph);
+            for (p, g) in phi.iter_mut().zip(&g) {
+                *p = p.sub_scaled(&g.clip(-clip, clip), alpha);
+            }
         }
         phi
     }
 
     /// The meta-training loss of one task: adapt on (or read) `support`, imitate `query`.
     pub fn task_loss<T: Float>(&self, theta: &[Var<T>], support: &[Demo<T>], query: &Demo<T>) -> Var<T> {
-        let phi = self.adapt(theta, support, true);
-        let context = self.context(&phi, support);
-        self.loss(&phi, &context, std::slice::from_ref(query), false)
+        let support = self.prepare(theta, support);
+        let phi = self.adapt(theta, &support, true);
+        let context = self.context(&phi, &support);
+        let query = self.prepare(&phi, std::slice::from_ref(query));
+        self.loss(&phi, &context, &query, false)
     }
 }
 

@@ -4,6 +4,7 @@
 
 use crate::demos::{Dataset, Recipe, DOMAIN};
 use crate::policy::{Demo, Method, Network, PolicyConfig};
+use crate::vision::{self, Frames};
 use dynamics::optim::{clip_by_value, Adam};
 use dynamics::{grad, Checkpoint, CheckpointError, Normalizer, Params, Tensor, Var};
 use envs::reach::{ACT_DIM, OBS_DIM, T};
@@ -68,12 +69,22 @@ pub struct Policy {
 }
 
 impl Policy {
-    /// A demonstration as this policy reads it.
-    pub fn demo(&self, d: &crate::expert::Trajectory) -> Demo {
+    /// A demonstration as this policy reads it; a vision policy needs its frames (T of them).
+    pub fn demo(&self, d: &crate::expert::Trajectory, frames: Option<&[u8]>) -> Demo {
         let obs = Tensor::from_vec(d.obs.clone(), (T, OBS_DIM));
         Demo {
-            obs: Var::constant(self.normalizer.normalize(&obs)),
+            obs: Var::constant(self.observation(&obs)),
             actions: Var::constant(Tensor::from_vec(d.actions.clone(), (T, ACT_DIM))),
+            images: frames.map(|f| Var::constant(Tensor::from_vec(vision::to_unit(f), (T, f.len() / T)))),
+        }
+    }
+
+    /// State observations (rows × OBS_DIM) normalized, and for vision only the arm's columns.
+    pub fn observation(&self, obs: &Tensor<f32>) -> Tensor<f32> {
+        let x = self.normalizer.normalize(obs);
+        match self.network.obs_dim() {
+            OBS_DIM => x,
+            d => Tensor::from_fn((x.shape().0, d), |r, c| x.get(r, c)),
         }
     }
 }
@@ -86,6 +97,8 @@ pub enum TrainError {
     Mismatch { path: String, what: &'static str },
     #[error("meta-training needs at least 2 demonstrations per task, the dataset has {0}")]
     TooFewDemos(usize),
+    #[error("{what}: frames of {got}, the network (policy.vision) reads {want}")]
+    ImageSize { what: String, got: String, want: String },
     #[error("the {method} meta-loss became {loss} at iteration {iteration} (lower train.lr or the inner step)")]
     Diverged {
         method: Method,
@@ -115,6 +128,24 @@ fn save(path: &Path, s: &State, train: &TrainConfig, recipe: &Recipe) -> Result<
         .with_meta("iteration", &s.iteration)
         .with_meta("losses", &s.losses)
         .save(path)
+}
+
+/// `frames` if the network reads images of their size (a state network reads none).
+pub fn check_frames<'a>(
+    network: &Network,
+    frames: Option<&'a Frames>,
+    what: &str,
+) -> Result<Option<&'a Frames>, TrainError> {
+    let Some(v) = network.vision() else { return Ok(None) };
+    let want = format!("{} × {}", v.width, v.height);
+    match frames {
+        Some(f) if (f.width, f.height) == (v.width, v.height) => Ok(Some(f)),
+        other => Err(TrainError::ImageSize {
+            what: what.into(),
+            got: other.map_or("none".into(), |f| format!("{} × {}", f.width, f.height)),
+            want,
+        }),
+    }
 }
 
 /// Loads a trained policy (any checkpoint `train` wrote).
@@ -149,12 +180,15 @@ fn load_state(path: &Path) -> Result<(State, TrainConfig, Recipe), TrainError> {
 }
 
 /// Meta-trains `method` on `data` into `path` for `train.iterations` in all (resuming from the
-/// checkpoint there if it holds a run of the same settings; returning it if that has finished). `progress(iteration, loss)` is called per step.
+/// checkpoint there if it holds a run of the same settings; returning it if that has finished).
+/// A vision policy reads `frames` (of `data`'s demonstrations, or a dataset it is a prefix of).
+/// `progress(iteration, loss)` is called per step.
 pub fn train(
     method: Method,
     config: &PolicyConfig,
     train: &TrainConfig,
     data: &Dataset,
+    frames: Option<&Frames>,
     path: &Path,
     progress: impl Fn(usize, f32),
 ) -> Result<(Policy, Vec<f32>), TrainError> {
@@ -163,6 +197,7 @@ pub fn train(
         return Err(TrainError::TooFewDemos(k));
     }
     let network = Network::new(method, config);
+    let frames = check_frames(&network, frames, "the training frames")?;
     let mut state = if path.exists() {
         let (state, t, recipe) = load_state(path)?;
         let what = if state.policy.network != network {
@@ -200,19 +235,34 @@ pub fn train(
     let plain: Vec<Demo> = if train.augment {
         vec![]
     } else {
-        data.demos.iter().map(|d| state.policy.demo(d)).collect()
+        (0..data.demos.len())
+            .map(|i| {
+                state
+                    .policy
+                    .demo(&data.demos[i], frames.map(|f| &f.demos[i][0].pixels[..]))
+            })
+            .collect()
     };
     while state.iteration < train.iterations {
         // Each iteration's draws depend on the seed and the iteration only, so a resumed run
         // draws what the uninterrupted one would have.
         let mut rng = StdRng::seed_from_u64(train.seed ^ (state.iteration as u64).wrapping_mul(0x9e37_79b9));
         let policy = &state.policy;
-        let demo = |i: usize, rng: &mut StdRng| {
-            if train.augment {
+        let demo = |i: usize, rng: &mut StdRng| match frames {
+            _ if !train.augment => plain[i].clone(),
+            None => {
                 let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
-                policy.demo(&data.demos[i].transformed(angle, mirror))
-            } else {
-                plain[i].clone()
+                policy.demo(&data.demos[i].transformed(angle, mirror), None)
+            }
+            // One of the turned renderings, then one of the arena's eight symmetries.
+            Some(f) => {
+                let r = &f.demos[i][rng.random_range(0..f.demos[i].len())];
+                let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
+                let traj = data.demos[i]
+                    .transformed(r.angle, r.mirror)
+                    .transformed(turns as f64 * PI / 2.0, mirror);
+                let pixels = vision::symmetry(&r.pixels, f.width, f.height, turns, mirror);
+                policy.demo(&traj, Some(&pixels))
             }
         };
         let pairs: Vec<(Demo, Demo)> = (0..train.meta_batch)

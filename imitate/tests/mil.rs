@@ -7,23 +7,49 @@ use dynamics::{grad, Tensor, Var};
 use imitate::demos::{Dataset, Recipe};
 use imitate::domain::Split;
 use imitate::expert::ExpertConfig;
-use imitate::policy::{Context, Demo, Method, Network, PolicyConfig};
+use imitate::policy::{Context, Demo, Method, Network, PolicyConfig, VisionConfig, VISION_STATE};
 use imitate::train::{train, TrainConfig};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 const ROWS: usize = 4;
 
+/// A tiny vision stack: 7 × 6 images, two 3 × 3 convolutions of 2 filters, stride 2.
+const TINY_VISION: VisionConfig = VisionConfig {
+    width: 7,
+    height: 6,
+    filters: 2,
+    layers: 2,
+    kernel: 3,
+    stride: 2,
+    renderings: 1,
+};
+
 fn demo(rng: &mut StdRng) -> Demo<f64> {
-    let obs = Tensor::from_fn((ROWS, envs::reach::OBS_DIM), |_, _| rng.random_range(-1.0..1.0));
+    demo_for(&tiny(Method::Mil), rng)
+}
+
+/// Random observations (and, for a vision network, images) of the sizes `net` reads.
+fn demo_for(net: &Network, rng: &mut StdRng) -> Demo<f64> {
+    let obs = Tensor::from_fn((ROWS, net.obs_dim()), |_, _| rng.random_range(-1.0..1.0));
     let act = Tensor::from_fn((ROWS, envs::reach::ACT_DIM), |_, _| rng.random_range(-1.0..1.0));
+    let images = net.vision().map(|v| {
+        Var::constant(Tensor::from_fn((ROWS, v.width * v.height * 3), |_, _| {
+            rng.random_range(0.0..1.0)
+        }))
+    });
     Demo {
         obs: Var::constant(obs),
         actions: Var::constant(act),
+        images,
     }
 }
 
 fn tiny(method: Method) -> Network {
+    tiny_with(method, None)
+}
+
+fn tiny_with(method: Method, vision: Option<VisionConfig>) -> Network {
     Network::new(
         method,
         &PolicyConfig {
@@ -37,13 +63,18 @@ fn tiny(method: Method) -> Network {
             loss_multiplier: 1.5,
             lstm_hidden: 3,
             context: 2,
+            vision,
         },
     )
 }
 
 /// The meta-gradient of `task_loss` against central differences of the same loss.
 fn check_meta_gradient(method: Method) {
-    let net = tiny(method);
+    check_meta_gradient_of(&tiny(method));
+}
+
+fn check_meta_gradient_of(net: &Network) {
+    let method = net.method;
     let mut rng = StdRng::seed_from_u64(3);
     let params = net.init::<f64>(&mut rng);
     // Nonzero bias transformation and biases, so that their gradients are exercised too.
@@ -53,7 +84,10 @@ fn check_meta_gradient(method: Method) {
         .map(|v| v.map(|x| x + 0.1 * (x * 37.0).sin() + 0.05))
         .collect();
     let params = params.with_values(values);
-    let (support, query) = ([demo(&mut rng), demo(&mut rng)], demo(&mut rng));
+    let (support, query) = (
+        [demo_for(net, &mut rng), demo_for(net, &mut rng)],
+        demo_for(net, &mut rng),
+    );
     let loss = |p: &[Var<f64>]| net.task_loss(p, &support, &query);
     let g = grad(&loss(&params.vars), &params.vars, false);
     let eps = 1e-6;
@@ -117,6 +151,46 @@ fn first_order_would_differ() {
         .map(|(a, b)| a.value().zip(b.value(), |x, y| (x - y).abs()).max_abs())
         .fold(0.0, f64::max);
     assert!(diff > 1e-4, "second- and first-order meta-gradients agree ({diff})");
+}
+
+#[test]
+fn vision_meta_gradients_are_exact_through_the_convolutions() {
+    // MIL second order through the body, first order into the convolutions (their features feed
+    // both the inner and the outer loss); the baselines read the demonstration's frames too.
+    for m in [Method::Mil, Method::Contextual, Method::Lstm] {
+        let net = tiny_with(m, Some(TINY_VISION));
+        assert!(net.param_shapes().iter().any(|(n, _)| n == "conv.1.weight"));
+        assert_eq!(net.obs_dim(), VISION_STATE);
+        check_meta_gradient_of(&net);
+    }
+}
+
+#[test]
+fn a_vision_network_refuses_missing_or_other_sized_frames() {
+    let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
+    let config = PolicyConfig {
+        vision: Some(TINY_VISION),
+        ..PolicyConfig::default()
+    };
+    let path = std::env::temp_dir().join(format!("limber-vision-frames-{}", std::process::id()));
+    let t = TrainConfig::default();
+    let e = train(Method::Mil, &config, &t, &data, None, &path, |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("policy.vision") && e.contains("7 × 6") && e.contains("none"),
+        "{e}"
+    );
+    let other = imitate::vision::Frames {
+        width: 8,
+        height: 6,
+        demos: vec![],
+    };
+    let e = train(Method::Mil, &config, &t, &data, Some(&other), &path, |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("frames of 8 × 6") && e.contains("reads 7 × 6"), "{e}");
+    assert!(!path.exists(), "nothing written");
 }
 
 #[test]
@@ -196,7 +270,7 @@ fn training_resumes_to_the_same_parameters_and_adaptation_helps() {
             checkpoint_every: 20,
             ..TrainConfig::default()
         };
-        train(Method::Mil, &config, &t, &data, path, |_, _| {}).unwrap().0
+        train(Method::Mil, &config, &t, &data, None, path, |_, _| {}).unwrap().0
     };
     let whole = run(300, &dir.join("whole.safetensors"));
     let part = dir.join("part.safetensors");
@@ -216,8 +290,8 @@ fn training_resumes_to_the_same_parameters_and_adaptation_helps() {
     let (mut better, mut pre, mut post) = (0, 0.0, 0.0);
     for t in 0..data.tasks.len() {
         let demos = data.of_task(t);
-        let support = [whole.demo(&demos[0])];
-        let query = [whole.demo(&demos[2])];
+        let support = [whole.demo(&demos[0], None)];
+        let query = [whole.demo(&demos[2], None)];
         let phi = net.adapt(&whole.params.vars, &support, false);
         let before = net.loss(&whole.params.vars, &Context::None, &query, false).item();
         let after = net.loss(&phi, &Context::None, &query, false).item();
@@ -284,5 +358,54 @@ fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene(
         for (a, b) in simulated.tips.iter().zip(&predicted.tips) {
             assert!(envs::reach::dist(*a, *b) < 1e-5);
         }
+    }
+}
+
+#[test]
+fn image_symmetries_are_the_frames_of_the_turned_demonstration() {
+    use envs::reach::{Reach, OBS_DIM};
+    use imitate::domain::Task;
+    use imitate::expert::Trajectory;
+    use imitate::vision::{render, symmetry, with_camera};
+    let mut rng = StdRng::seed_from_u64(5);
+    let task = Task::sample(&mut rng, Split::Train);
+    let mut env = Reach::new().unwrap();
+    env.reset(&task.layout(&mut rng));
+    let mut obs = vec![];
+    for t in 0..6 {
+        env.step([0.8, if t < 3 { -0.6 } else { 0.9 }]).unwrap();
+        obs.extend(env.observation().map(|x| x as f32));
+    }
+    let rows = obs.len() / OBS_DIM;
+    let traj = Trajectory {
+        obs,
+        actions: vec![0.0; rows * 2],
+        tips: vec![[0.0; 2]; rows],
+    };
+    let (w, h) = (80, 64);
+    let frames = with_camera(w, h, |cam| render(cam, &task, &traj)).unwrap();
+    for (turns, mirror) in [(1, false), (2, true), (3, false), (0, true)] {
+        let turned = traj.transformed(turns as f64 * std::f64::consts::FRAC_PI_2, mirror);
+        let rendered = with_camera(w, h, |cam| render(cam, &task, &turned)).unwrap();
+        let permuted = symmetry(&frames, w, h, turns, mirror);
+        let off = rendered
+            .chunks(3)
+            .zip(permuted.chunks(3))
+            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 40))
+            .count();
+        assert!(
+            off * 100 < rows * w * h,
+            "{turns} quarter turns, mirror {mirror}: {off} of {} pixels differ",
+            rows * w * h
+        );
+        let unpermuted = frames
+            .chunks(3)
+            .zip(rendered.chunks(3))
+            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 40))
+            .count();
+        assert!(
+            unpermuted > 3 * off,
+            "the turn moved too little to tell: {unpermuted} vs {off}"
+        );
     }
 }
