@@ -51,6 +51,17 @@ pub struct Gather {
     pub(crate) src: Vec<u32>,
     pub(crate) from: Shape,
     pub(crate) to: Shape,
+    /// The same index as runs of consecutive sources, when they are long enough to copy (im2col:
+    /// a kernel row's taps × channels), else empty.
+    runs: Vec<Run>,
+}
+
+/// `out[dst..dst + len] = x[src..src + len]`.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    dst: usize,
+    src: usize,
+    len: usize,
 }
 
 impl Gather {
@@ -65,7 +76,25 @@ impl Gather {
             src.iter().all(|&s| s < n || s == Self::ZERO),
             "sources inside the input"
         );
-        Arc::new(Self { src, from, to })
+        let mut runs: Vec<Run> = Vec::new();
+        for (dst, &s) in src.iter().enumerate() {
+            if s == Self::ZERO {
+                continue;
+            }
+            match runs.last_mut() {
+                Some(r) if r.dst + r.len == dst && r.src + r.len == s as usize => r.len += 1,
+                _ => runs.push(Run {
+                    dst,
+                    src: s as usize,
+                    len: 1,
+                }),
+            }
+        }
+        // Runs pay off only where they are long; a transpose's are all of length 1.
+        if runs.len() * 4 > src.len() {
+            runs = Vec::new();
+        }
+        Arc::new(Self { src, from, to, runs })
     }
 }
 
@@ -447,11 +476,22 @@ impl<T: Float> Var<T> {
     pub fn gather(&self, index: &Arc<Gather>) -> Var<T> {
         assert_eq!(self.shape(), index.from, "gather: input shape");
         let x = self.value().data();
-        let out: Vec<T> = index
-            .src
-            .iter()
-            .map(|&s| if s == Gather::ZERO { T::zero() } else { x[s as usize] })
-            .collect();
+        let out: Vec<T> = if index.runs.is_empty() {
+            index
+                .src
+                .iter()
+                .map(|&s| if s == Gather::ZERO { T::zero() } else { x[s as usize] })
+                .collect()
+        } else {
+            // Built in output order: the gaps between runs (padding) are the only zeros written.
+            let mut out = Vec::with_capacity(index.src.len());
+            for r in &index.runs {
+                out.resize(r.dst, T::zero());
+                out.extend_from_slice(&x[r.src..r.src + r.len]);
+            }
+            out.resize(index.src.len(), T::zero());
+            out
+        };
         Var::from_op(Tensor::from_vec(out, index.to), Op::Gather(self.clone(), index.clone()))
     }
 
@@ -459,9 +499,19 @@ impl<T: Float> Var<T> {
     pub fn scatter(&self, index: &Arc<Gather>) -> Var<T> {
         assert_eq!(self.shape(), index.to, "scatter: input shape");
         let mut out = vec![T::zero(); index.from.0 * index.from.1];
-        for (&s, &g) in index.src.iter().zip(self.value().data()) {
-            if s != Gather::ZERO {
-                out[s as usize] = out[s as usize] + g;
+        let g = self.value().data();
+        if index.runs.is_empty() {
+            for (&s, &g) in index.src.iter().zip(g) {
+                if s != Gather::ZERO {
+                    out[s as usize] = out[s as usize] + g;
+                }
+            }
+        } else {
+            // The same sums in the same order: runs are in output order.
+            for r in &index.runs {
+                for (o, &g) in out[r.src..r.src + r.len].iter_mut().zip(&g[r.dst..r.dst + r.len]) {
+                    *o = *o + g;
+                }
             }
         }
         Var::from_op(

@@ -191,9 +191,7 @@ impl<T: Float> Tensor<T> {
             other.cols,
             if tb { "ᵀ" } else { "" }
         );
-        let mut out = vec![T::zero(); m * n];
-        kernels::gemm(&mut out, &self.data, &other.data, (m, k, n), ta, tb, false);
-        Self::from_vec(out, (m, n))
+        Self::from_vec(kernels::gemm_new(&self.data, &other.data, (m, k, n), ta, tb), (m, n))
     }
 
     pub fn transpose(&self) -> Self {

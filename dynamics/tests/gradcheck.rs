@@ -413,3 +413,38 @@ fn conv2d_equals_a_direct_convolution_and_soft_argmax_finds_the_peak() {
     assert!((v[0] + 1.0).abs() < 1e-6 && (v[1] + 1.0).abs() < 1e-6, "{v:?}");
     assert!((v[2] - 1.0).abs() < 1e-6 && (v[3] - 1.0).abs() < 1e-6, "{v:?}");
 }
+
+#[test]
+fn gather_and_scatter_by_runs_match_their_definition() {
+    // Long runs of consecutive sources (copied as runs) with padding gaps and a repeated read,
+    // and a transpose-like index (element by element): both against the definition.
+    use dynamics::Gather;
+    let mut rng = StdRng::seed_from_u64(9);
+    let x = Tensor::from_fn((4, 10), |_, _| rng.random_range(-1.0..1.0));
+    let runs: Vec<u32> = (0..60)
+        .map(|i| match i % 15 {
+            0..=1 => Gather::ZERO,
+            k => ((i / 15) * 8 + k) as u32,
+        })
+        .collect();
+    let shuffled: Vec<u32> = (0..40).map(|i| ((i * 7) % 40) as u32).collect();
+    for src in [runs, shuffled] {
+        let n = src.len();
+        let index = Gather::new(src.clone(), (4, 10), (n / 10, 10));
+        let got = Var::constant(x.clone()).gather(&index);
+        let want: Vec<f64> = src
+            .iter()
+            .map(|&s| if s == Gather::ZERO { 0.0 } else { x.data()[s as usize] })
+            .collect();
+        assert_eq!(got.value().data(), &want[..]);
+        let g = Tensor::from_fn((n / 10, 10), |r, c| (r * 10 + c) as f64 * 0.5 - 3.0);
+        let back = Var::constant(g.clone()).scatter(&index);
+        let mut want = vec![0.0; 40];
+        for (&s, &v) in src.iter().zip(g.data()) {
+            if s != Gather::ZERO {
+                want[s as usize] += v;
+            }
+        }
+        assert_eq!(back.value().data(), &want[..]);
+    }
+}

@@ -37,10 +37,33 @@ pub fn gemm<T: Float>(
     T::gemm(c, a, b, (m, k, n), ta, tb, accumulate);
 }
 
+/// `a' · b'` (as in [`gemm`]) into a new buffer, which is written once and never zeroed first:
+/// for the big GEMMs of a convolution, zero-filling the output cost about a third as much as
+/// the multiplication.
+pub fn gemm_new<T: Float>(a: &[T], b: &[T], (m, k, n): (usize, usize, usize), ta: bool, tb: bool) -> Vec<T> {
+    if m == 0 || n == 0 || k == 0 {
+        return vec![T::zero(); m * n];
+    }
+    let mut c: Vec<T> = Vec::with_capacity(m * n);
+    // SAFETY: `c` has room for m·n elements; a replacing GEMM only writes its output (every
+    // element of it, k ≥ 1), so all m·n are initialized before `set_len`.
+    unsafe {
+        T::gemm_raw(c.as_mut_ptr(), a, b, (m, k, n), ta, tb);
+        c.set_len(m * n);
+    }
+    c
+}
+
 /// The per-type GEMM entry point; implemented for `f32` and `f64`.
 pub trait Gemm: Sized {
     #[allow(clippy::too_many_arguments)]
     fn gemm(c: &mut [Self], a: &[Self], b: &[Self], mkn: (usize, usize, usize), ta: bool, tb: bool, accumulate: bool);
+
+    /// `c = a' · b'` into `m × n` row-major elements at `c`, which need not be initialized.
+    ///
+    /// # Safety
+    /// `c` must be valid for writes of m·n elements and not alias `a` or `b`.
+    unsafe fn gemm_raw(c: *mut Self, a: &[Self], b: &[Self], mkn: (usize, usize, usize), ta: bool, tb: bool);
 }
 
 macro_rules! impl_gemm {
@@ -68,6 +91,22 @@ macro_rules! impl_gemm {
                 let c = MatMut::from_row_major_slice_mut(c, m, n);
                 let accum = if accumulate { Accum::Add } else { Accum::Replace };
                 matmul(c, accum, a, b, 1.0, Par::Seq);
+            }
+
+            unsafe fn gemm_raw(c: *mut $t, a: &[$t], b: &[$t], (m, k, n): (usize, usize, usize), ta: bool, tb: bool) {
+                let a = if ta {
+                    MatRef::from_row_major_slice(a, k, m).transpose()
+                } else {
+                    MatRef::from_row_major_slice(a, m, k)
+                };
+                let b = if tb {
+                    MatRef::from_row_major_slice(b, n, k).transpose()
+                } else {
+                    MatRef::from_row_major_slice(b, k, n)
+                };
+                // SAFETY: the caller's contract; `Accum::Replace` writes without reading.
+                let c = unsafe { MatMut::from_raw_parts_mut(c, m, n, n as isize, 1) };
+                matmul(c, Accum::Replace, a, b, 1.0, Par::Seq);
             }
         }
     };
