@@ -92,8 +92,7 @@ pub fn demos(exp: &Experiment) -> Result<()> {
 pub fn train(exp: &Experiment, method: Method, size: Option<usize>, quiet: bool) -> Result<()> {
     let report = reporter(quiet);
     let (data, _) = exp.datasets(&report)?;
-    let renderings = exp.config.policy.vision.as_ref().map_or(1, |v| v.renderings);
-    let frames = exp.frames(&data, renderings, &report)?;
+    let frames = exp.frames(&data, &report)?;
     let size = size.unwrap_or(exp.config.data.train_tasks);
     anyhow::ensure!(
         (1..=data.tasks.len()).contains(&size),

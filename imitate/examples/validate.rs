@@ -4,7 +4,8 @@
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
 //! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR`,
-//! `AUGMENT` (0/1) and `TEST` (1: score on the quick experiment's test tasks, seed 1001) in the
+//! `AUGMENT` (0/1), `TAG` (the checkpoint's name suffix) and `TEST` (1: score on the quick
+//! experiment's test tasks, seed 1001) in the
 //! environment; defaults are the quick preset's. A run folder
 //! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
 
@@ -64,7 +65,9 @@ fn main() {
         augment: env("AUGMENT", 1.0) > 0.5,
         ..TrainConfig::default()
     };
-    let path = dir.join(format!("{method}-{tasks}.safetensors"));
+    // `TAG=name`: a checkpoint of its own for another setting (else `METHOD-TASKS`).
+    let tag = std::env::var("TAG").map_or(String::new(), |t| format!("-{t}"));
+    let path = dir.join(format!("{method}-{tasks}{tag}.safetensors"));
     let clock = std::time::Instant::now();
     let (trained, losses) = train(method, &policy, &t, &train_data.prefix(tasks), None, &path, |i, l| {
         if i % 1000 == 0 {

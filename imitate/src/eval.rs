@@ -23,15 +23,15 @@ pub fn trial_layout(seed: u64, data: &Dataset, task: usize, trial: usize) -> Lay
 }
 
 /// Runs `act` from each observation for one episode of `env` in `layout`; the fingertip's path.
-pub fn rollout(
+pub fn rollout<E: From<MujocoError>>(
     env: &mut Reach,
     layout: &Layout,
-    mut act: impl FnMut(&[f64; OBS_DIM]) -> [f64; 2],
-) -> Result<Vec<[f64; 2]>, MujocoError> {
+    mut act: impl FnMut(&[f64; OBS_DIM]) -> Result<[f64; 2], E>,
+) -> Result<Vec<[f64; 2]>, E> {
     env.reset(layout);
     let mut tips = Vec::with_capacity(T);
     for _ in 0..T {
-        let a = act(&env.observation());
+        let a = act(&env.observation())?;
         env.step(a)?;
         tips.push(env.tip());
     }
@@ -76,24 +76,21 @@ pub fn success(
             let mut hits = 0;
             for trial in 0..trials {
                 let layout = trial_layout(seed, test, t, trial);
-                let mut failed = None;
                 let tips = rollout(&mut env, &layout, |o| {
                     let row: Vec<f32> = o.iter().map(|&v| v as f32).collect();
-                    let image = frames.and_then(|f| {
-                        let pixels =
-                            vision::with_camera(f.width, f.height, |cam| vision::frame(cam, &test.tasks[t], &row));
-                        pixels
-                            .map_err(|e| failed = Some(e))
-                            .ok()
-                            .map(|p| Var::constant(Tensor::from_vec(vision::to_unit(&p), (1, f.frame_len()))))
-                    });
+                    // A vision policy sees this step's frame, drawn from the observation.
+                    let image = match frames {
+                        Some(f) => {
+                            let p =
+                                vision::with_camera(f.width, f.height, |cam| vision::frame(cam, &test.tasks[t], &row))?;
+                            Some(Var::constant(Tensor::from_vec(vision::to_unit(&p), (1, f.frame_len()))))
+                        }
+                        None => None,
+                    };
                     let x = Var::constant(policy.observation(&Tensor::from_vec(row, (1, OBS_DIM))));
                     let a = net.act(&phi, &net.observe(&phi, &x, image.as_ref()), &context);
-                    [a.value().get(0, 0) as f64, a.value().get(0, 1) as f64]
+                    Ok::<_, EvalError>([a.value().get(0, 0) as f64, a.value().get(0, 1) as f64])
                 })?;
-                if let Some(e) = failed {
-                    return Err(e.into());
-                }
                 hits += usize::from(reach::reached(&tips, layout.targets[test.tasks[t].goal]));
             }
             Ok(hits)
@@ -113,7 +110,7 @@ pub fn random_success(test: &Dataset, trials: usize, seed: u64) -> Result<usize,
             for trial in 0..trials {
                 let layout = trial_layout(seed, test, t, trial);
                 let tips = rollout(&mut env, &layout, |_| {
-                    [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]
+                    Ok::<_, MujocoError>([rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
                 })?;
                 hits += usize::from(reach::reached(&tips, layout.targets[test.tasks[t].goal]));
             }

@@ -215,37 +215,25 @@ impl Experiment {
     }
 
     /// The frames of `data`'s demonstrations if the policy reads images (rendered, not stored:
-    /// they are a deterministic function of the dataset), `renderings` of each.
+    /// they are a deterministic function of the dataset): training demonstrations in
+    /// `policy.vision.renderings` renderings each, test demonstrations as demonstrated.
     pub fn frames(
         &self,
         data: &Dataset,
-        renderings: usize,
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<Option<Frames>, ExperimentError> {
         let Some(v) = &self.config.policy.vision else {
             return Ok(None);
         };
+        let split = data.recipe.split;
         progress(Progress::Rendering {
-            split: data.recipe.split,
+            split,
             total: data.demos.len(),
         });
+        let renderings = if split == Split::Train { v.renderings } else { 1 };
         let seed = self.config.train.seed;
         let f = Frames::render(data, v.width, v.height, renderings, seed, || progress(Progress::Demo))?;
         Ok(Some(f))
-    }
-
-    /// Both datasets' frames (training: every rendering; test: as demonstrated), if any.
-    pub fn all_frames(
-        &self,
-        train_data: &Dataset,
-        test: &Dataset,
-        progress: &(dyn Fn(Progress) + Sync),
-    ) -> Result<(Option<Frames>, Option<Frames>), ExperimentError> {
-        let renderings = self.config.policy.vision.as_ref().map_or(1, |v| v.renderings);
-        Ok((
-            self.frames(train_data, renderings, progress)?,
-            self.frames(test, 1, progress)?,
-        ))
     }
 
     pub fn checkpoint(&self, method: Method, size: usize) -> PathBuf {
@@ -329,7 +317,7 @@ impl Experiment {
                 for &shots in &c.eval.shots {
                     cached(format!("{method}-{size}-{shots}"), &mut || {
                         if frames.is_none() {
-                            frames = Some(self.all_frames(&train_data, &test, progress)?);
+                            frames = Some((self.frames(&train_data, progress)?, self.frames(&test, progress)?));
                         }
                         let (train_frames, test_frames) = frames.as_ref().expect("rendered");
                         if policy.is_none() {
