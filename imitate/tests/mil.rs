@@ -383,26 +383,25 @@ fn image_symmetries_are_the_frames_of_the_turned_demonstration() {
         tips: vec![[0.0; 2]; rows],
     };
     let (w, h) = (80, 64);
+    // Pixels with a channel more than 40 apart.
+    let differing = |a: &[u8], b: &[u8]| {
+        a.chunks(3)
+            .zip(b.chunks(3))
+            .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > 40))
+            .count()
+    };
     let frames = with_camera(w, h, |cam| render(cam, &task, &traj)).unwrap();
     for (turns, mirror) in [(1, false), (2, true), (3, false), (0, true)] {
         let turned = traj.transformed(turns as f64 * std::f64::consts::FRAC_PI_2, mirror);
         let rendered = with_camera(w, h, |cam| render(cam, &task, &turned)).unwrap();
         let permuted = symmetry(&frames, w, h, turns, mirror);
-        let off = rendered
-            .chunks(3)
-            .zip(permuted.chunks(3))
-            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 40))
-            .count();
+        let off = differing(&rendered, &permuted);
         assert!(
             off * 100 < rows * w * h,
             "{turns} quarter turns, mirror {mirror}: {off} of {} pixels differ",
             rows * w * h
         );
-        let unpermuted = frames
-            .chunks(3)
-            .zip(rendered.chunks(3))
-            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 40))
-            .count();
+        let unpermuted = differing(&frames, &rendered);
         assert!(
             unpermuted > 3 * off,
             "the turn moved too little to tell: {unpermuted} vs {off}"

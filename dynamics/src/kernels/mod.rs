@@ -66,6 +66,27 @@ pub trait Gemm: Sized {
     unsafe fn gemm_raw(c: *mut Self, a: &[Self], b: &[Self], mkn: (usize, usize, usize), ta: bool, tb: bool);
 }
 
+/// `a'` (m × k) and `b'` (k × n) as faer views of row-major buffers.
+fn operands<'a, T>(
+    a: &'a [T],
+    b: &'a [T],
+    (m, k, n): (usize, usize, usize),
+    ta: bool,
+    tb: bool,
+) -> (MatRef<'a, T>, MatRef<'a, T>) {
+    let a = if ta {
+        MatRef::from_row_major_slice(a, k, m).transpose()
+    } else {
+        MatRef::from_row_major_slice(a, m, k)
+    };
+    let b = if tb {
+        MatRef::from_row_major_slice(b, n, k).transpose()
+    } else {
+        MatRef::from_row_major_slice(b, k, n)
+    };
+    (a, b)
+}
+
 macro_rules! impl_gemm {
     ($t:ty) => {
         impl Gemm for $t {
@@ -78,32 +99,14 @@ macro_rules! impl_gemm {
                 tb: bool,
                 accumulate: bool,
             ) {
-                let a = if ta {
-                    MatRef::from_row_major_slice(a, k, m).transpose()
-                } else {
-                    MatRef::from_row_major_slice(a, m, k)
-                };
-                let b = if tb {
-                    MatRef::from_row_major_slice(b, n, k).transpose()
-                } else {
-                    MatRef::from_row_major_slice(b, k, n)
-                };
+                let (a, b) = operands(a, b, (m, k, n), ta, tb);
                 let c = MatMut::from_row_major_slice_mut(c, m, n);
                 let accum = if accumulate { Accum::Add } else { Accum::Replace };
                 matmul(c, accum, a, b, 1.0, Par::Seq);
             }
 
             unsafe fn gemm_raw(c: *mut $t, a: &[$t], b: &[$t], (m, k, n): (usize, usize, usize), ta: bool, tb: bool) {
-                let a = if ta {
-                    MatRef::from_row_major_slice(a, k, m).transpose()
-                } else {
-                    MatRef::from_row_major_slice(a, m, k)
-                };
-                let b = if tb {
-                    MatRef::from_row_major_slice(b, n, k).transpose()
-                } else {
-                    MatRef::from_row_major_slice(b, k, n)
-                };
+                let (a, b) = operands(a, b, (m, k, n), ta, tb);
                 // SAFETY: the caller's contract; `Accum::Replace` writes without reading.
                 let c = unsafe { MatMut::from_raw_parts_mut(c, m, n, n as isize, 1) };
                 matmul(c, Accum::Replace, a, b, 1.0, Par::Seq);
