@@ -56,6 +56,7 @@ fn reporter(quiet: bool) -> impl Fn(Progress) + Sync {
                 size,
                 iterations,
             } => *guard = Some(start(iterations, format!("training {method} on {size} tasks"))),
+            Progress::Phase { what, total } => *guard = Some(start(total, what.to_string())),
             Progress::Iteration(i, _) => guard.iter().for_each(|b| b.set_position(i as u64)),
             Progress::Row(row) => {
                 if let Some(b) = guard.take() {

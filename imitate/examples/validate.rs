@@ -4,8 +4,10 @@
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
 //! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR`,
-//! `AUGMENT` (0/1), `TAG` (the checkpoint's name suffix) and `TEST` (1: score on the quick
-//! experiment's test tasks, seed 1001) in the
+//! `AUGMENT` (0/1), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
+//! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3)
+//! and `VISION` (1: the vision preset's network, with
+//! `PRETRAIN` steps of pose pretraining and `FREEZE` 0/1; frames rendered at start) in the
 //! environment; defaults are the quick preset's. A run folder
 //! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
 
@@ -13,7 +15,7 @@ use imitate::demos::{Dataset, Recipe};
 use imitate::domain::Split;
 use imitate::expert::ExpertConfig;
 use imitate::policy::{Method, PolicyConfig};
-use imitate::train::{train, TrainConfig};
+use imitate::train::{train, Step, TrainConfig};
 use std::path::Path;
 
 fn main() {
@@ -40,6 +42,9 @@ fn main() {
             &recipe(Split::Test, 1001, 150, 5),
             |_| {},
         )
+    } else if env("SEEN", 0.0) > 0.5 {
+        // `SEEN=1`: tasks of the training colours in new scenes (is it the colours that do not carry over?).
+        Dataset::cached(&dir.join("seen.safetensors"), &recipe(Split::Train, 3, 40, 5), |_| {})
     } else {
         Dataset::cached(
             &dir.join("validation.safetensors"),
@@ -56,8 +61,30 @@ fn main() {
         two_head: env("TWO", 0.0) > 0.5,
         inner_steps: env("STEPS", 1.0) as usize,
         bias_transform: env("BT", 10.0) as usize,
+        vision: (env("VISION", 0.0) > 0.5).then(|| {
+            let preset = imitate::experiment::ImitateConfig::preset("vision").unwrap();
+            imitate::policy::VisionConfig {
+                pretrain: env("PRETRAIN", 0.0) as usize,
+                freeze: env("FREEZE", 0.0) > 0.5,
+                ..preset.policy.vision.unwrap()
+            }
+        }),
         ..PolicyConfig::default()
     };
+    let train_data = train_data.prefix(tasks);
+    let render = |data: &Dataset, copies| {
+        let v = policy.vision.as_ref()?;
+        let clock = std::time::Instant::now();
+        let f = imitate::vision::Frames::render(data, v.width, v.height, copies, 0, || {}).unwrap();
+        eprintln!(
+            "rendered {} demonstrations in {:.0} s",
+            data.demos.len(),
+            clock.elapsed().as_secs_f64()
+        );
+        Some(f)
+    };
+    let train_frames = render(&train_data, policy.vision.as_ref().map_or(1, |v| v.renderings));
+    let frames = render(&validation, 1);
     let t = TrainConfig {
         iterations,
         meta_batch: env("MB", 5.0) as usize,
@@ -69,11 +96,19 @@ fn main() {
     let tag = std::env::var("TAG").map_or(String::new(), |t| format!("-{t}"));
     let path = dir.join(format!("{method}-{tasks}{tag}.safetensors"));
     let clock = std::time::Instant::now();
-    let (trained, losses) = train(method, &policy, &t, &train_data.prefix(tasks), None, &path, |i, l| {
-        if i % 1000 == 0 {
-            eprintln!("{i} {l:.4}");
-        }
-    })
+    let (trained, losses) = train(
+        method,
+        &policy,
+        &t,
+        &train_data,
+        train_frames.as_ref(),
+        &path,
+        |step| match step {
+            Step::Pose { step, loss, .. } if step % 100 == 0 => eprintln!("pose {step} {loss:.4}"),
+            Step::Meta { iteration, loss } if iteration % 1000 == 0 => eprintln!("{iteration} {loss:.4}"),
+            _ => {}
+        },
+    )
     .unwrap();
     let tail = losses.iter().rev().take(50);
     eprintln!(
@@ -82,7 +117,7 @@ fn main() {
         tail.clone().sum::<f32>() / tail.count().max(1) as f32
     );
     for shots in [1, 5] {
-        let hits = imitate::eval::success(&trained, &validation, None, shots, 10, 0).unwrap();
+        let hits = imitate::eval::success(&trained, &validation, frames.as_ref(), shots, 10, 0).unwrap();
         println!(
             "{method} {tasks} tasks {iterations} iterations: {shots}-shot {hits}/{}",
             validation.tasks.len() * 10

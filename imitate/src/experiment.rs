@@ -7,7 +7,7 @@ use crate::demos::{Dataset, DemoError, Recipe};
 use crate::domain::Split;
 use crate::expert::ExpertConfig;
 use crate::policy::{Method, PolicyConfig};
-use crate::train::{self, Policy, TrainConfig, TrainError};
+use crate::train::{self, Policy, Step, TrainConfig, TrainError};
 use crate::vision::Frames;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -182,6 +182,11 @@ pub enum Progress<'a> {
         size: usize,
         iterations: usize,
     },
+    /// A phase before meta-training (pose pretraining, tabulating feature points) of `total` steps.
+    Phase {
+        what: &'static str,
+        total: usize,
+    },
     Iteration(usize, f32),
     Row(&'a Row),
 }
@@ -254,11 +259,14 @@ impl Experiment {
             path: path.clone(),
             source,
         })?;
-        progress(Progress::Training {
+        let training = || Progress::Training {
             method,
             size,
             iterations: self.config.train.iterations,
-        });
+        };
+        progress(training());
+        // A phase's first step opens its bar; the first iteration after a phase reopens training's.
+        let in_phase = std::sync::atomic::AtomicBool::new(false);
         let (policy, _) = train::train(
             method,
             &self.config.policy,
@@ -266,7 +274,22 @@ impl Experiment {
             &data.prefix(size),
             frames,
             &path,
-            |i, l| progress(Progress::Iteration(i, l)),
+            |step| {
+                let (what, done, total) = match step {
+                    Step::Pose { step, of, .. } => ("pose pretraining", step, of),
+                    Step::Table { done, of } => ("tabulating feature points", done, of),
+                    Step::Meta { iteration, loss } => {
+                        if in_phase.swap(false, std::sync::atomic::Ordering::Relaxed) {
+                            progress(training());
+                        }
+                        return progress(Progress::Iteration(iteration, loss));
+                    }
+                };
+                if !in_phase.swap(true, std::sync::atomic::Ordering::Relaxed) || done == 1 {
+                    progress(Progress::Phase { what, total });
+                }
+                progress(Progress::Iteration(done, 0.0));
+            },
         )?;
         Ok(policy)
     }

@@ -8,5 +8,6 @@ pub mod eval;
 pub mod experiment;
 pub mod expert;
 pub mod policy;
+pub mod pose;
 pub mod train;
 pub mod vision;

@@ -114,6 +114,15 @@ pub struct VisionConfig {
     /// Renderings of each training demonstration: the first as demonstrated, the others turned
     /// and mirrored at random (training adds the arena's eight symmetries to each in image space).
     pub renderings: usize,
+    /// Steps of pose pretraining before meta-training (0: none): the convolutions learn, with a
+    /// small head, where the target of a given colour is in a training frame ([`crate::pose`]).
+    #[serde(default)]
+    pub pretrain: usize,
+    /// Meta-training leaves the convolutions as they are (pretrained or not) and reads every
+    /// training frame's feature points from a table made once: a meta-step then costs what a
+    /// state policy's does.
+    #[serde(default)]
+    pub freeze: bool,
 }
 
 /// What a vision policy sees of the arm besides the image: the joint angles (cosine, sine) and
@@ -228,8 +237,13 @@ impl Network {
     }
 
     /// Parameters before the convolutions' (which come last): those MIL's inner step adapts.
-    fn n_before_conv(&self) -> usize {
-        self.param_shapes().len() - 2 * self.convs().len()
+    pub fn n_before_conv(&self) -> usize {
+        let mil = self.method.is_mil();
+        self.n_body()
+            + usize::from(self.bias_transform() > 0)
+            + 2 * usize::from(mil && self.config.two_head)
+            + self.encoder().map_or(0, |l| 2 * l.layers + 2)
+            + usize::from(self.method == Method::LstmAttention)
     }
 
     fn body_inputs(&self) -> usize {
@@ -378,15 +392,25 @@ impl Network {
     /// What the body reads per step from normalized observations `obs` (rows × obs_dim) and, for
     /// vision, their frames: the observations themselves, or the frames' feature points beside them.
     pub fn observe<T: Float>(&self, p: &[Var<T>], obs: &Var<T>, images: Option<&Var<T>>) -> Var<T> {
-        let Some(v) = self.vision() else { return obs.clone() };
-        let mut x = images.expect("a vision policy reads images").clone();
+        if self.vision().is_none() {
+            return obs.clone();
+        }
+        let images = images.expect("a vision policy reads images");
+        let features = self.features(&p[self.n_before_conv()..], images);
+        Var::concat(&[features, obs.clone()], Axis::Cols)
+    }
+
+    /// The feature points (rows × 2·filters) of `images` (rows × H·W·3) under the convolutions'
+    /// parameters `conv` (weight, bias per layer).
+    pub fn features<T: Float>(&self, conv: &[Var<T>], images: &Var<T>) -> Var<T> {
+        let v = self.vision().expect("a vision network");
         let convs = self.convs();
-        let at = self.n_before_conv();
+        let mut x = images.clone();
         for (i, c) in convs.iter().enumerate() {
-            x = c.forward(&x, &p[at + 2 * i], &p[at + 2 * i + 1]).relu();
+            x = c.forward(&x, &conv[2 * i], &conv[2 * i + 1]).relu();
         }
         let (h, w) = convs.last().expect("at least one convolution").out_hw();
-        Var::concat(&[spatial_soft_argmax(&x, h, w, v.filters), obs.clone()], Axis::Cols)
+        spatial_soft_argmax(&x, h, w, v.filters)
     }
 
     /// `demos` as the body reads them (see [`Network::observe`]); `adapt`, `context` and `loss`
@@ -507,10 +531,16 @@ impl Network {
     /// The meta-training loss of one task: adapt on (or read) `support`, imitate `query`.
     pub fn task_loss<T: Float>(&self, theta: &[Var<T>], support: &[Demo<T>], query: &Demo<T>) -> Var<T> {
         let support = self.prepare(theta, support);
-        let phi = self.adapt(theta, &support, true);
-        let context = self.context(&phi, &support);
-        let query = self.prepare(&phi, std::slice::from_ref(query));
-        self.loss(&phi, &context, &query, false)
+        let query = self.prepare(theta, std::slice::from_ref(query));
+        self.prepared_task_loss(theta, &support, &query[0])
+    }
+
+    /// [`Network::task_loss`] on prepared demonstrations (the query's features do not depend on
+    /// the adaptation: it leaves the convolutions as they are).
+    pub fn prepared_task_loss<T: Float>(&self, theta: &[Var<T>], support: &[Demo<T>], query: &Demo<T>) -> Var<T> {
+        let phi = self.adapt(theta, support, true);
+        let context = self.context(&phi, support);
+        self.loss(&phi, &context, std::slice::from_ref(query), false)
     }
 }
 

@@ -4,6 +4,7 @@
 
 use crate::demos::{Dataset, Recipe, DOMAIN};
 use crate::policy::{Demo, Method, Network, PolicyConfig};
+use crate::pose;
 use crate::vision::{self, Frames};
 use dynamics::optim::{clip_by_value, Adam};
 use dynamics::{grad, Checkpoint, CheckpointError, Normalizer, Params, Tensor, Var};
@@ -58,6 +59,53 @@ impl Default for TrainConfig {
             seed: 0,
         }
     }
+}
+
+/// What [`train`] reports as it goes.
+#[derive(Clone, Copy, Debug)]
+pub enum Step {
+    /// A step of pose pretraining (`policy.vision.pretrain`) and its loss.
+    Pose { step: usize, of: usize, loss: f32 },
+    /// A demonstration's feature points tabulated for frozen convolutions.
+    Table { done: usize, of: usize },
+    /// A meta-training iteration (1-based) and its meta-loss.
+    Meta { iteration: usize, loss: f32 },
+}
+
+/// Feature points of every training rendering in each of the arena's eight symmetries, for
+/// frozen convolutions: `[demo][rendering][turns + 4 · mirror]`, T × 2·filters.
+type Table = Vec<Vec<Vec<Tensor<f32>>>>;
+
+/// The table of the first `demos` demonstrations' frames.
+fn tabulate(
+    network: &Network,
+    params: &Params<f32>,
+    frames: &Frames,
+    demos: usize,
+    progress: &(impl Fn(Step) + Sync),
+) -> Table {
+    let conv = &params.vars[network.n_before_conv()..];
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    frames.demos[..demos]
+        .par_iter()
+        .map(|renderings| {
+            let rows = renderings
+                .iter()
+                .map(|r| {
+                    (0..8)
+                        .map(|s| {
+                            let pixels = vision::symmetry(&r.pixels, frames.width, frames.height, s % 4, s >= 4);
+                            let images = Tensor::from_vec(vision::to_unit(&pixels), (T, frames.frame_len()));
+                            network.features(conv, &Var::constant(images)).value().clone()
+                        })
+                        .collect()
+                })
+                .collect();
+            let done = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(Step::Table { done, of: demos });
+            rows
+        })
+        .collect()
 }
 
 /// A trained policy: its network, parameters and the observation normalizer of its data.
@@ -182,7 +230,9 @@ fn load_state(path: &Path) -> Result<(State, TrainConfig, Recipe), TrainError> {
 /// Meta-trains `method` on `data` into `path` for `train.iterations` in all (resuming from the
 /// checkpoint there if it holds a run of the same settings; returning it if that has finished).
 /// A vision policy reads `frames` (of `data`'s demonstrations, or a dataset it is a prefix of).
-/// `progress(iteration, loss)` is called per step.
+/// A fresh vision run with `policy.vision.pretrain` first pretrains the convolutions (or reads
+/// them from `pose-TASKS.safetensors` beside `path`, [`pose::pretrained`]) and saves that as its
+/// first checkpoint.
 pub fn train(
     method: Method,
     config: &PolicyConfig,
@@ -190,7 +240,7 @@ pub fn train(
     data: &Dataset,
     frames: Option<&Frames>,
     path: &Path,
-    progress: impl Fn(usize, f32),
+    progress: impl Fn(Step) + Sync,
 ) -> Result<(Policy, Vec<f32>), TrainError> {
     let k = data.recipe.demos_per_task;
     if k < 2 {
@@ -220,7 +270,7 @@ pub fn train(
         let obs: Vec<f32> = data.demos.iter().flat_map(|d| d.obs.iter().copied()).collect();
         let rows = obs.len() / OBS_DIM;
         let mut rng = StdRng::seed_from_u64(train.seed);
-        State {
+        let mut state = State {
             policy: Policy {
                 params: network.init(&mut rng),
                 network: network.clone(),
@@ -229,10 +279,34 @@ pub fn train(
             adam: Adam::new(train.lr as f32),
             iteration: 0,
             losses: vec![],
+        };
+        if let (Some(v), Some(f)) = (network.vision(), frames) {
+            if v.pretrain > 0 {
+                let of = v.pretrain;
+                let cache = path.with_file_name(format!("pose-{}.safetensors", data.tasks.len()));
+                pose::pretrained(
+                    &network,
+                    &mut state.policy.params,
+                    data,
+                    f,
+                    train.seed,
+                    &cache,
+                    |step, loss| progress(Step::Pose { step, of, loss }),
+                )?;
+                save(path, &state, train, &data.recipe)?;
+            }
         }
+        state
+    };
+    let frozen = network.vision().is_some_and(|v| v.freeze);
+    let table = match frames {
+        Some(f) if frozen && state.iteration < train.iterations => {
+            tabulate(&network, &state.policy.params, f, data.demos.len(), &progress)
+        }
+        _ => vec![],
     };
     // Without augmentation every draw is one of these; with it, each draw is made fresh.
-    let plain: Vec<Demo> = if train.augment {
+    let plain: Vec<Demo> = if train.augment || frozen {
         vec![]
     } else {
         (0..data.demos.len())
@@ -249,6 +323,29 @@ pub fn train(
         let mut rng = StdRng::seed_from_u64(train.seed ^ (state.iteration as u64).wrapping_mul(0x9e37_79b9));
         let policy = &state.policy;
         let demo = |i: usize, rng: &mut StdRng| match frames {
+            // Frozen convolutions: a rendering's feature points from the table, beside the arm
+            // (drawn as below, so a frozen run sees what an unfrozen one would).
+            Some(f) if frozen => {
+                let (r, turns, mirror) = if train.augment {
+                    (
+                        rng.random_range(0..f.demos[i].len()),
+                        rng.random_range(0..4),
+                        rng.random_bool(0.5),
+                    )
+                } else {
+                    (0, 0, false)
+                };
+                let rendering = &f.demos[i][r];
+                let traj = data.demos[i]
+                    .transformed(rendering.angle, rendering.mirror)
+                    .transformed(turns as f64 * PI / 2.0, mirror);
+                let d = policy.demo(&traj, None);
+                let points = Var::constant(table[i][r][turns + 4 * usize::from(mirror)].clone());
+                Demo {
+                    obs: Var::concat(&[points, d.obs], dynamics::Axis::Cols),
+                    ..d
+                }
+            }
             _ if !train.augment => plain[i].clone(),
             None => {
                 let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
@@ -277,7 +374,11 @@ pub fn train(
         let per_task: Vec<(Vec<Tensor<f32>>, f32)> = pairs
             .par_iter()
             .map(|(a, b)| {
-                let loss = network.task_loss(theta, std::slice::from_ref(a), b);
+                let loss = if frozen {
+                    network.prepared_task_loss(theta, std::slice::from_ref(a), b)
+                } else {
+                    network.task_loss(theta, std::slice::from_ref(a), b)
+                };
                 let g = grad(&loss, theta, false)
                     .into_iter()
                     .map(|g| g.value().clone())
@@ -299,7 +400,10 @@ pub fn train(
         state.adam.step(&mut state.policy.params, &mean);
         state.losses.push(loss);
         state.iteration += 1;
-        progress(state.iteration, loss);
+        progress(Step::Meta {
+            iteration: state.iteration,
+            loss,
+        });
         if state.iteration % train.checkpoint_every.max(1) == 0 || state.iteration == train.iterations {
             save(path, &state, train, &data.recipe)?;
         }

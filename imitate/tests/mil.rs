@@ -23,6 +23,8 @@ const TINY_VISION: VisionConfig = VisionConfig {
     kernel: 3,
     stride: 2,
     renderings: 1,
+    pretrain: 0,
+    freeze: false,
 };
 
 fn demo(rng: &mut StdRng) -> Demo<f64> {
@@ -159,7 +161,10 @@ fn vision_meta_gradients_are_exact_through_the_convolutions() {
     // both the inner and the outer loss); the baselines read the demonstration's frames too.
     for m in [Method::Mil, Method::Contextual, Method::Lstm] {
         let net = tiny_with(m, Some(TINY_VISION));
-        assert!(net.param_shapes().iter().any(|(n, _)| n == "conv.1.weight"));
+        let shapes = net.param_shapes();
+        let first_conv = shapes.iter().position(|(n, _)| n == "conv.0.weight");
+        assert_eq!(first_conv, Some(net.n_before_conv()), "{m}: the convolutions come last");
+        assert_eq!(shapes.len(), net.n_before_conv() + 2 * TINY_VISION.layers);
         assert_eq!(net.obs_dim(), VISION_STATE);
         check_meta_gradient_of(&net);
     }
@@ -174,7 +179,7 @@ fn a_vision_network_refuses_missing_or_other_sized_frames() {
     };
     let path = std::env::temp_dir().join(format!("limber-vision-frames-{}", std::process::id()));
     let t = TrainConfig::default();
-    let e = train(Method::Mil, &config, &t, &data, None, &path, |_, _| {})
+    let e = train(Method::Mil, &config, &t, &data, None, &path, |_| {})
         .unwrap_err()
         .to_string();
     assert!(
@@ -186,7 +191,7 @@ fn a_vision_network_refuses_missing_or_other_sized_frames() {
         height: 6,
         demos: vec![],
     };
-    let e = train(Method::Mil, &config, &t, &data, Some(&other), &path, |_, _| {})
+    let e = train(Method::Mil, &config, &t, &data, Some(&other), &path, |_| {})
         .unwrap_err()
         .to_string();
     assert!(e.contains("frames of 8 × 6") && e.contains("reads 7 × 6"), "{e}");
@@ -197,6 +202,13 @@ fn a_vision_network_refuses_missing_or_other_sized_frames() {
 fn baselines_gradients_are_exact() {
     for m in [Method::Contextual, Method::Lstm, Method::LstmAttention, Method::MilNoBt] {
         check_meta_gradient(m);
+    }
+    for m in Method::ALL {
+        assert_eq!(
+            tiny(m).n_before_conv(),
+            tiny(m).param_shapes().len(),
+            "{m}: no convolutions"
+        );
     }
 }
 
@@ -270,7 +282,7 @@ fn training_resumes_to_the_same_parameters_and_adaptation_helps() {
             checkpoint_every: 20,
             ..TrainConfig::default()
         };
-        train(Method::Mil, &config, &t, &data, None, path, |_, _| {}).unwrap().0
+        train(Method::Mil, &config, &t, &data, None, path, |_| {}).unwrap().0
     };
     let whole = run(300, &dir.join("whole.safetensors"));
     let part = dir.join("part.safetensors");
@@ -407,4 +419,87 @@ fn image_symmetries_are_the_frames_of_the_turned_demonstration() {
             "the turn moved too little to tell: {unpermuted} vs {off}"
         );
     }
+}
+
+#[test]
+fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen_ones_compute() {
+    use imitate::train::Step;
+    use imitate::vision::{Frames, Rendering};
+    use std::sync::Mutex;
+    let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
+    let mut rng = StdRng::seed_from_u64(3);
+    let frame = TINY_VISION.width * TINY_VISION.height * 3;
+    let frames = Frames {
+        width: TINY_VISION.width,
+        height: TINY_VISION.height,
+        demos: (0..data.demos.len())
+            .map(|_| {
+                (0..2)
+                    .map(|c| Rendering {
+                        angle: if c == 0 { 0.0 } else { rng.random_range(-3.0..3.0) },
+                        mirror: c == 1,
+                        pixels: (0..envs::reach::T * frame).map(|_| rng.random()).collect(),
+                    })
+                    .collect()
+            })
+            .collect(),
+    };
+    let dir = std::env::temp_dir().join(format!("limber-frozen-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |freeze: bool, iterations: usize, pretrain: usize| {
+        let config = PolicyConfig {
+            hidden: vec![16],
+            vision: Some(VisionConfig {
+                pretrain,
+                freeze,
+                ..TINY_VISION
+            }),
+            ..PolicyConfig::default()
+        };
+        let t = TrainConfig {
+            iterations,
+            meta_batch: 3,
+            ..TrainConfig::default()
+        };
+        let (pose, meta) = (Mutex::new(vec![]), Mutex::new(vec![]));
+        let path = dir.join(format!("{freeze}-{iterations}-{pretrain}.safetensors"));
+        let (policy, _) = train(Method::Mil, &config, &t, &data, Some(&frames), &path, |s| match s {
+            Step::Pose { loss, .. } => pose.lock().unwrap().push(loss),
+            Step::Meta { loss, .. } => meta.lock().unwrap().push(loss),
+            Step::Table { .. } => {}
+        })
+        .unwrap();
+        (policy, pose.into_inner().unwrap(), meta.into_inner().unwrap())
+    };
+    let (pretrained, pose, _) = run(true, 0, 5);
+    assert_eq!(pose.len(), 5, "pretrained");
+    // Every later run of this data and these settings reads the pretraining from its cache.
+    let (frozen, pose_frozen, meta_frozen) = run(true, 3, 5);
+    let (live, pose_live, meta_live) = run(false, 3, 5);
+    assert!(pose_frozen.is_empty() && pose_live.is_empty(), "read from the cache");
+    assert_eq!(run(true, 0, 6).1.len(), 6, "other settings: pretrained again");
+    // The first meta-step sees the same draws through the same convolutions: from the table, or
+    // computed from the (permuted) frames.
+    assert!(
+        (meta_frozen[0] - meta_live[0]).abs() <= 1e-5 * meta_live[0].abs(),
+        "frozen {} vs live {}",
+        meta_frozen[0],
+        meta_live[0]
+    );
+    let n = frozen.network.n_before_conv();
+    let convs = |p: &imitate::train::Policy| p.params.values()[n..].to_vec();
+    let init = frozen.network.init::<f32>(&mut StdRng::seed_from_u64(0));
+    assert_ne!(
+        convs(&pretrained),
+        init.values()[n..].to_vec(),
+        "pretraining moves the convolutions"
+    );
+    assert_eq!(convs(&frozen), convs(&pretrained), "frozen: the convolutions stay");
+    assert_ne!(convs(&live), convs(&pretrained));
+    assert_ne!(
+        frozen.params.values()[..n],
+        pretrained.params.values()[..n],
+        "the body learns"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
