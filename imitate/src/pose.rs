@@ -83,7 +83,6 @@ fn loss(network: &Network, p: &[Var<f32>], batch: &[Sample]) -> Var<f32> {
 /// file `path` if it was made with the same image settings, data and seed (every method of an
 /// experiment shares one pretraining per dataset size), else pretrained now ([`pretrain`]) and
 /// saved there (a cache of other settings is replaced).
-#[allow(clippy::too_many_arguments)]
 pub fn pretrained(
     network: &Network,
     params: &mut Params<f32>,
@@ -128,7 +127,8 @@ pub fn pretrained(
         .save(path)
 }
 
-/// Pretrains the convolutions of `network` in `params` for `steps` on `data`'s training frames;
+/// Pretrains the convolutions of `network` in `params` for `steps` on `data`'s training frames,
+/// from a fresh initialization drawn from `seed` alone (so that every method gets the same);
 /// returns each step's loss (mean squared error in units of 0.3 m per coordinate).
 pub fn pretrain(
     network: &Network,
@@ -142,8 +142,18 @@ pub fn pretrain(
     let v = network.vision().expect("a vision network");
     let at = network.n_before_conv();
     let mut rng = StdRng::seed_from_u64(seed);
-    let values = params.values();
-    let mut named: Vec<(String, Tensor<f32>)> = params.names[at..].iter().cloned().zip(values[at..].to_vec()).collect();
+    let shapes = network.param_shapes();
+    let mut named: Vec<(String, Tensor<f32>)> = shapes[at..]
+        .iter()
+        .map(|(name, shape)| {
+            let init = if name.ends_with("weight") {
+                dynamics::nn::glorot_uniform(&mut rng, *shape)
+            } else {
+                Tensor::zeros(*shape)
+            };
+            (name.clone(), init)
+        })
+        .collect();
     let dim = 2 * v.filters + 3;
     named.push((
         "pose.0.weight".into(),
@@ -182,7 +192,7 @@ pub fn pretrain(
         losses.push(l);
         progress(step + 1, l);
     }
-    let mut values = values;
+    let mut values = params.values();
     for (slot, trained) in values[at..].iter_mut().zip(p.values()) {
         *slot = trained;
     }

@@ -446,7 +446,7 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
     };
     let dir = std::env::temp_dir().join(format!("limber-frozen-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let run = |freeze: bool, iterations: usize, pretrain: usize| {
+    let run_method = |method: Method, freeze: bool, iterations: usize, pretrain: usize| {
         let config = PolicyConfig {
             hidden: vec![16],
             vision: Some(VisionConfig {
@@ -462,8 +462,12 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
             ..TrainConfig::default()
         };
         let (pose, meta) = (Mutex::new(vec![]), Mutex::new(vec![]));
-        let path = dir.join(format!("{freeze}-{iterations}-{pretrain}.safetensors"));
-        let (policy, _) = train(Method::Mil, &config, &t, &data, Some(&frames), &path, |s| match s {
+        // One folder per method: each pretrains (or reads the cache) on its own.
+        std::fs::create_dir_all(dir.join(method.name())).unwrap();
+        let path = dir
+            .join(method.name())
+            .join(format!("{freeze}-{iterations}-{pretrain}.safetensors"));
+        let (policy, _) = train(method, &config, &t, &data, Some(&frames), &path, |s| match s {
             Step::Pose { loss, .. } => pose.lock().unwrap().push(loss),
             Step::Meta { loss, .. } => meta.lock().unwrap().push(loss),
             Step::Table { .. } => {}
@@ -471,6 +475,7 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
         .unwrap();
         (policy, pose.into_inner().unwrap(), meta.into_inner().unwrap())
     };
+    let run = |freeze, iterations, pretrain| run_method(Method::Mil, freeze, iterations, pretrain);
     let (pretrained, pose, _) = run(true, 0, 5);
     assert_eq!(pose.len(), 5, "pretrained");
     // Every later run of this data and these settings reads the pretraining from its cache.
