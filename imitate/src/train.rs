@@ -89,6 +89,8 @@ fn tabulate(
     frames.demos[..demos]
         .par_iter()
         .map(|renderings| {
+            // Forward only: no tape.
+            let _forward = dynamics::no_grad();
             let rows = renderings
                 .iter()
                 .map(|r| {
@@ -323,9 +325,14 @@ pub fn train(
         let mut rng = StdRng::seed_from_u64(train.seed ^ (state.iteration as u64).wrapping_mul(0x9e37_79b9));
         let policy = &state.policy;
         let demo = |i: usize, rng: &mut StdRng| match frames {
-            // Frozen convolutions: a rendering's feature points from the table, beside the arm
-            // (drawn as below, so a frozen run sees what an unfrozen one would).
-            Some(f) if frozen => {
+            _ if !train.augment && !frozen => plain[i].clone(),
+            None => {
+                let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
+                policy.demo(&data.demos[i].transformed(angle, mirror), None)
+            }
+            // One of the turned renderings (the first without augmentation), then one of the
+            // arena's eight symmetries; frozen convolutions read its feature points from the table.
+            Some(f) => {
                 let (r, turns, mirror) = if train.augment {
                     (
                         rng.random_range(0..f.demos[i].len()),
@@ -336,30 +343,18 @@ pub fn train(
                     (0, 0, false)
                 };
                 let rendering = &f.demos[i][r];
-                let traj = data.demos[i]
-                    .transformed(rendering.angle, rendering.mirror)
-                    .transformed(turns as f64 * PI / 2.0, mirror);
-                let d = policy.demo(&traj, None);
-                let points = Var::constant(table[i][r][turns + 4 * usize::from(mirror)].clone());
-                Demo {
-                    obs: Var::concat(&[points, d.obs], dynamics::Axis::Cols),
-                    ..d
+                let traj = rendering.scene(&data.demos[i], turns, mirror);
+                if frozen {
+                    let d = policy.demo(&traj, None);
+                    let points = Var::constant(table[i][r][turns + 4 * usize::from(mirror)].clone());
+                    Demo {
+                        obs: Var::concat(&[points, d.obs], dynamics::Axis::Cols),
+                        ..d
+                    }
+                } else {
+                    let pixels = vision::symmetry(&rendering.pixels, f.width, f.height, turns, mirror);
+                    policy.demo(&traj, Some(&pixels))
                 }
-            }
-            _ if !train.augment => plain[i].clone(),
-            None => {
-                let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
-                policy.demo(&data.demos[i].transformed(angle, mirror), None)
-            }
-            // One of the turned renderings, then one of the arena's eight symmetries.
-            Some(f) => {
-                let r = &f.demos[i][rng.random_range(0..f.demos[i].len())];
-                let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
-                let traj = data.demos[i]
-                    .transformed(r.angle, r.mirror)
-                    .transformed(turns as f64 * PI / 2.0, mirror);
-                let pixels = vision::symmetry(&r.pixels, f.width, f.height, turns, mirror);
-                policy.demo(&traj, Some(&pixels))
             }
         };
         let pairs: Vec<(Demo, Demo)> = (0..train.meta_batch)

@@ -22,6 +22,15 @@ pub struct Rendering {
     pub pixels: Vec<u8>,
 }
 
+impl Rendering {
+    /// `demo` as this rendering shows it, then in one of the arena's eight symmetries: the
+    /// trajectory whose frames are [`symmetry`]`(&self.pixels, …, quarter_turns, mirror)`.
+    pub fn scene(&self, demo: &Trajectory, quarter_turns: usize, mirror: bool) -> Trajectory {
+        demo.transformed(self.angle, self.mirror)
+            .transformed(quarter_turns as f64 * PI / 2.0, mirror)
+    }
+}
+
 /// The frames of every demonstration of a dataset (same order), each in `copies` renderings:
 /// the first as demonstrated, the others turned and mirrored at random.
 #[derive(Clone, Debug)]
