@@ -140,6 +140,14 @@ enum Command {
         /// Planning horizon, instead of the checkpoint's test budget (eval.horizon).
         #[arg(long, value_parser = at_least_one)]
         horizon: Option<usize>,
+        /// Test-time inner step size of GBAC or MB+DE, instead of the checkpoint's (GBAC:
+        /// eval.alpha, else rule.alpha).
+        #[arg(long, value_parser = positive)]
+        alpha: Option<f32>,
+        /// Test-time inner steps of GBAC or MB+DE, instead of the checkpoint's (GBAC:
+        /// eval.inner_steps, else rule.steps).
+        #[arg(long, value_parser = at_least_one)]
+        inner_steps: Option<usize>,
         #[arg(long, default_value = "runs/rollout")]
         out: PathBuf,
         #[command(flatten)]
@@ -341,6 +349,13 @@ fn at_least_one(s: &str) -> Result<usize, String> {
         Ok(0) => Err("it must be 1 or more".into()),
         Ok(n) => Ok(n),
         Err(_) => Err("expected a whole number of 1 or more".into()),
+    }
+}
+
+fn positive(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err("expected a positive number".into()),
     }
 }
 
@@ -608,6 +623,8 @@ fn main() -> Result<()> {
             planner,
             candidates,
             horizon,
+            alpha,
+            inner_steps,
             out,
             video,
             json,
@@ -633,6 +650,7 @@ fn main() -> Result<()> {
                 precision,
                 planner,
                 budget: (candidates, horizon),
+                adaptation: (alpha, inner_steps),
                 video: video.options(),
                 out,
             };

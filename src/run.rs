@@ -198,6 +198,9 @@ pub struct RolloutSpec {
     pub planner: Option<PlannerKind>,
     /// Override the test budget (`eval.candidates`, `eval.horizon`).
     pub budget: (Option<usize>, Option<usize>),
+    /// Override the inner step size and steps of the rule at test time (GBAC's `eval.alpha` and
+    /// `eval.inner_steps`, else `rule.alpha` and `rule.steps`).
+    pub adaptation: (Option<f32>, Option<usize>),
     /// Render `rollout.mp4` (and `/camera` in the log) with these options.
     pub video: Option<RenderOptions>,
     pub out: PathBuf,
@@ -246,6 +249,12 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
         None => cfg.mpc.precision,
     };
     let steps = spec.steps.or(task.steps).unwrap_or(cfg.eval.steps);
+    if steps <= cfg.eval.error_horizon {
+        bail!(
+            "{steps} steps: a rollout needs more than eval.error_horizon = {} steps to measure its model error",
+            cfg.eval.error_horizon
+        );
+    }
     cfg.mpc.planner = spec.planner.unwrap_or(cfg.mpc.planner);
     let (candidates, horizon) = cfg.test_budget();
     cfg.eval.candidates = Some(spec.budget.0.unwrap_or(candidates));
@@ -408,19 +417,28 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
     Ok(outcomes)
 }
 
-/// The rules a spec asks for, with the checkpoint's settings.
+/// The rules a spec asks for, with the checkpoint's settings, GBAC's test-time adaptation
+/// (`eval.alpha`, `eval.inner_steps`) and the command line's `--alpha`, `--inner-steps` (for
+/// every rule).
 fn rules(s: &Setup, spec: &RolloutSpec) -> Vec<RuleConfig> {
-    if spec.rules.is_empty() {
-        vec![s.learner.rule.clone()]
-    } else {
-        spec.rules
-            .iter()
-            .map(|&kind| RuleConfig {
+    let kinds = match spec.rules.is_empty() {
+        true => vec![s.learner.rule.kind],
+        false => spec.rules.clone(),
+    };
+    kinds
+        .into_iter()
+        .map(|kind| {
+            let rule = s.cfg.test_rule(&RuleConfig {
                 kind,
                 ..s.learner.rule.clone()
-            })
-            .collect()
-    }
+            });
+            RuleConfig {
+                alpha: spec.adaptation.0.unwrap_or(rule.alpha),
+                steps: spec.adaptation.1.unwrap_or(rule.steps),
+                ..rule
+            }
+        })
+        .collect()
 }
 
 /// The spec's rollouts exactly as [`rollout`] runs them, without a run folder (`out` and
@@ -499,6 +517,7 @@ pub fn demo(
         precision,
         planner,
         budget: (None, None),
+        adaptation: (None, None),
         video,
         out: out.to_path_buf(),
     })

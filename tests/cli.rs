@@ -176,6 +176,22 @@ fn a_task_file_runs_and_a_bad_value_names_its_field_and_file() {
     assert!(serde_json::from_str::<serde_json::Value>(stdout.lines().last().unwrap()).unwrap()["return"].is_f64());
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.contains("planner: icem 100 × "), "{summary}");
+    // The test-time step and steps from the command line are what the rollout adapts with.
+    let mut a = args(&good);
+    a.extend(["--alpha", "0.05", "--inner-steps", "2"].map(String::from));
+    let (ok, _, err) = limber(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("(α 0.05, 2 step(s)"), "{summary}");
+    // Too short to measure a K-step error: refused before it runs, naming the setting.
+    let mut a = args(&good);
+    let steps = a.iter().position(|x| x == "80").unwrap();
+    a[steps] = "5".into();
+    let (ok, _, err) = limber(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        !ok && err.contains("5 steps") && err.contains("eval.error_horizon = 8"),
+        "{err}"
+    );
     let events = std::fs::read(out.join("rollout.mcap")).unwrap();
     assert!(
         String::from_utf8_lossy(&events).contains("disabled joint ffoot"),
@@ -268,6 +284,8 @@ fn counts_of_zero_are_refused_at_parse_time_naming_the_argument() {
         &["rollout", "--checkpoint", "x", "--steps", "0"][..],
         &["rollout", "--checkpoint", "x", "--candidates", "0"],
         &["rollout", "--checkpoint", "x", "--horizon", "0"],
+        &["rollout", "--checkpoint", "x", "--inner-steps", "0"],
+        &["rollout", "--checkpoint", "x", "--alpha", "0"],
         &["eval", "--seeds", "0"],
         &["bench", "mpc", "--candidates", "0"],
         &["rollout", "--checkpoint", "x", "--video-size", "321x240"],

@@ -170,9 +170,38 @@ pub struct EvalConfig {
     pub candidates: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub horizon: Option<usize>,
+    /// GBAC's test-time adaptation: the inner step size and the number of inner steps, instead of
+    /// the training rule's `rule.alpha` and `rule.steps` (learned step sizes ignore `alpha`).
+    /// MB+DE keeps `rule.alpha` and `rule.steps`, the steps it is defined with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inner_steps: Option<usize>,
 }
 
 impl Config {
+    /// The config without GBAC's test-time adaptation (`eval.alpha`, `eval.inner_steps`): what
+    /// training and the rollouts of other rules depend on.
+    pub fn without_test_adaptation(&self) -> Config {
+        let mut c = self.clone();
+        c.eval.alpha = None;
+        c.eval.inner_steps = None;
+        c
+    }
+
+    /// `rule` as test rollouts adapt with it: GBAC with `eval.alpha` and `eval.inner_steps`
+    /// where set.
+    pub fn test_rule(&self, rule: &RuleConfig) -> RuleConfig {
+        if rule.kind != RuleKind::Gbac {
+            return rule.clone();
+        }
+        RuleConfig {
+            alpha: self.eval.alpha.unwrap_or(rule.alpha),
+            steps: self.eval.inner_steps.unwrap_or(rule.steps),
+            ..rule.clone()
+        }
+    }
+
     /// Candidates and horizon of a test rollout.
     pub fn test_budget(&self) -> (usize, usize) {
         (
@@ -417,6 +446,14 @@ impl Config {
                 "rule.alpha = {}: it must be a positive number",
                 self.rule.alpha
             ));
+        }
+        if let Some(a) = self.eval.alpha {
+            if !(a.is_finite() && a > 0.0) {
+                return bad(&format!("eval.alpha = {a}: it must be a positive number"));
+            }
+        }
+        if self.eval.inner_steps == Some(0) {
+            return bad("eval.inner_steps = 0: it must be at least 1");
         }
         Ok(())
     }

@@ -256,12 +256,13 @@ impl ModelJob {
     /// Trains the model into `dir` (or loads it, when `dir` holds a finished run of the same
     /// config; a killed training resumes).
     pub fn run(&self, dir: &Path) -> Result<Learner, EvalError> {
-        let text = self.config.to_toml();
-        // The values a model was trained with, whatever else the stored file says.
+        // The values a model was trained with, whatever else the stored file says; test-time
+        // adaptation changes no model.
+        let text = self.config.without_test_adaptation().to_toml();
         let stale = std::fs::read_to_string(dir.join("config.toml"))
             .ok()
             .and_then(|t| Config::from_toml(&t, "cached config").ok())
-            .is_none_or(|stored| stored.to_toml() != text);
+            .is_none_or(|stored| stored.without_test_adaptation().to_toml() != text);
         if stale {
             let _ = std::fs::remove_dir_all(dir);
         }
@@ -391,7 +392,12 @@ impl Plan<'_> {
         // MPC on the true model depends on the planner settings alone, not on any training.
         let mut key = match method {
             Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
-            _ => format!("{}\n{:?}", self.configs[t].to_toml(), loop_cfg),
+            Method::Gbac => format!("{}\n{:?}", self.configs[t].to_toml(), loop_cfg),
+            _ => format!(
+                "{}\n{:?}",
+                self.configs[t].without_test_adaptation().to_toml(),
+                loop_cfg
+            ),
         };
         if let Some(mjcf) = &task.task.mjcf {
             key += &format!("\nmjcf {}", mjcf.display());
@@ -461,7 +467,7 @@ impl Plan<'_> {
                 post: None,
             },
             (method, Some(learner)) => {
-                let mut rule = learner.rule.clone();
+                let mut rule = self.configs[job.task].test_rule(&learner.rule);
                 if method == Method::MbDe {
                     rule.kind = RuleKind::De;
                 }

@@ -165,6 +165,10 @@ pub fn train(
     let (mut learner, mut data, mut history, start) = if resume && ck_path.exists() {
         let (learner, ck) = Learner::load(&ck_path, Some(&arch))?;
         let done: usize = ck.meta("iterations_done")?;
+        // A finished run is its checkpoint: the data is not read (a shipped model has none).
+        if done >= cfg.train.iterations {
+            return Ok(learner);
+        }
         let paths: usize = ck.meta("paths")?;
         // The data file may hold one iteration more than the checkpoint (a kill in between).
         let data = load_data(&dir.join(DATA), arch.obs, arch.act, paths)?;

@@ -109,10 +109,39 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
         ("eval.candidates", "0", "eval.candidates = 0"),
         ("rule.alpha", "-0.1", "rule.alpha = -0.1: it must be a positive number"),
         ("train.lr", "0.0", "train.lr = 0: it must be a positive number"),
+        ("eval.alpha", "0.0", "eval.alpha = 0: it must be a positive number"),
+        ("eval.inner_steps", "0", "eval.inner_steps = 0: it must be at least 1"),
         ("train.k", "1000", "train.m + train.k"),
     ] {
         let e = with(key, value).unwrap_or_else(|| panic!("{key} = {value} was accepted"));
         assert!(e.contains("q.toml") && e.contains(expected), "{key} = {value}: {e}");
     }
     assert!(with("train.m", "8").is_none(), "a value in range is accepted");
+}
+
+#[test]
+fn test_time_adaptation_overrides_the_rule_and_no_model() {
+    let mut c = Config::preset("quick").unwrap();
+    let trained = c.rule.clone();
+    assert_eq!(c.test_rule(&trained).alpha, trained.alpha, "unset: the training rule's");
+    c.eval.alpha = Some(0.1);
+    c.eval.inner_steps = Some(3);
+    let r = c.test_rule(&trained);
+    assert_eq!((r.alpha, r.steps, r.kind), (0.1, 3, trained.kind));
+    assert_eq!(
+        c.without_test_adaptation().to_toml(),
+        Config::preset("quick").unwrap().to_toml()
+    );
+    // standard's arm adapts at test time with a step of its own; the ant with its training one.
+    let std = Config::preset("standard").unwrap();
+    let arm = std.for_env(EnvKind::Arm, "standard").unwrap();
+    assert_eq!((arm.rule.alpha, arm.test_rule(&arm.rule).alpha), (0.001, 0.01));
+    let ant = std.for_env(EnvKind::Ant, "standard").unwrap();
+    assert_eq!(ant.test_rule(&ant.rule).alpha, 0.001);
+    // MB+DE keeps the step it is defined with.
+    let de = adapt::config::RuleConfig {
+        kind: adapt::config::RuleKind::De,
+        ..arm.rule.clone()
+    };
+    assert_eq!(arm.test_rule(&de).alpha, 0.001);
 }

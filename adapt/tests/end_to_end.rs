@@ -79,6 +79,10 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
     let whole = train(&cfg, &dir("whole"), false, &mut |_, _| {}, |_| {}).unwrap();
     assert_eq!(resumed.params.values(), whole.params.values());
     assert_eq!(resumed.adam.t, whole.adam.t);
+    // A finished run is its checkpoint: without the data file it loads, and trains nothing.
+    std::fs::remove_file(d.join("data.safetensors")).unwrap();
+    let done = train(&cfg, &d, true, &mut |_, _| {}, |_| panic!("a finished run trained")).unwrap();
+    assert_eq!(done.params.values(), whole.params.values());
 }
 
 #[test]

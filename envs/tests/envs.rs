@@ -362,3 +362,18 @@ fn the_task_suite_is_complete() {
         );
     }
 }
+
+#[test]
+fn the_training_distribution_task_files_are_the_envs_training_distributions() {
+    // `scripts/validate.sh` tunes on these files: each must stay its env's training distribution.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/tasks");
+    for (file, kind) in [
+        ("cheetah-training.toml", EnvKind::Cheetah),
+        ("ant-training.toml", EnvKind::Ant),
+        ("arm-training.toml", EnvKind::Arm),
+    ] {
+        let task = envs::Task::load(&dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert_eq!(task.env, kind, "{file}");
+        assert_eq!(task.schedule, Schedule::Sampled(suite::training(kind)), "{file}");
+    }
+}

@@ -327,6 +327,7 @@ impl PyLearner {
             precision: precision.map(self::precision).transpose()?,
             planner: planner.map(|p| parse::<PlannerKind>("planner", p)).transpose()?,
             budget: (candidates, horizon),
+            adaptation: (None, None),
             video: None,
             out: out.clone().unwrap_or_default(),
         };
