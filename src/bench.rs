@@ -320,3 +320,28 @@ impl ConvWorkload {
         std::hint::black_box(dynamics::grad(&x.sum(), &wrt, false));
     }
 }
+
+/// Frames per second of the reaching domain's camera (`envs::render::ReachCamera`, what vision
+/// MIL renders its demonstrations and trials with): `frames` frames, each of a new scene and arm
+/// pose, after one to set the renderer up.
+pub fn reach_frames_per_second(width: usize, height: usize, frames: usize) -> anyhow::Result<f64> {
+    use rand::Rng;
+    let mut camera = envs::render::ReachCamera::new(width, height)?;
+    let mut rng = StdRng::seed_from_u64(0);
+    let colors = [[0.9, 0.1, 0.1], [0.1, 0.9, 0.1], [0.1, 0.1, 0.9]];
+    let scenes: Vec<(envs::reach::Layout, [f64; 4])> = (0..=frames)
+        .map(|_| {
+            let angles = [rng.random_range(-3.1..3.1), rng.random_range(-2.5..2.5)];
+            (
+                envs::reach::Layout::sample(&mut rng, colors),
+                [angles[0], angles[1], 0.0, 0.0],
+            )
+        })
+        .collect();
+    camera.render(&scenes[0].0, scenes[0].1)?;
+    let start = Instant::now();
+    for (layout, state) in &scenes[1..] {
+        std::hint::black_box(camera.render(layout, *state)?);
+    }
+    Ok(frames as f64 / start.elapsed().as_secs_f64())
+}

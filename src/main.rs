@@ -298,6 +298,10 @@ enum Bench {
         /// With shadows.
         #[arg(long)]
         shadows: bool,
+        /// The reaching domain's camera instead (vision MIL's frames, 80 × 64 unless --sizes),
+        /// each frame a new scene and arm pose.
+        #[arg(long, conflicts_with = "shadows")]
+        reach: bool,
         /// Print one JSON line.
         #[arg(long)]
         json: bool,
@@ -546,10 +550,30 @@ fn main() -> Result<()> {
             );
         }
         Command::Bench(Bench::Render {
+            frames,
+            sizes,
+            reach: true,
+            json,
+            ..
+        }) => {
+            let sizes = if sizes == [(320, 240), (640, 480)] {
+                vec![(80, 64)]
+            } else {
+                sizes
+            };
+            let mut value = serde_json::json!({"bench": "render", "env": "reach", "frames": frames});
+            for (width, height) in sizes {
+                value[format!("{width}x{height}")] =
+                    serde_json::json!({"render_fps": bench::reach_frames_per_second(width, height, frames)?});
+            }
+            report(json, value);
+        }
+        Command::Bench(Bench::Render {
             env,
             frames,
             sizes,
             shadows,
+            reach: false,
             json,
         }) => {
             let mut e = envs::Env::new(env)?;

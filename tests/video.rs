@@ -175,3 +175,16 @@ fn without_egl_video_fails_at_once_and_the_rest_still_runs() {
     assert!(ok, "{err}");
     assert!(out.join("rollout.mcap").exists());
 }
+
+#[test]
+fn bench_render_measures_the_reaching_camera() {
+    let o = Command::new(env!("CARGO_BIN_EXE_limber"))
+        .args(["bench", "render", "--reach", "--frames", "20", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let line: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(line["env"], "reach");
+    let fps = line["80x64"]["render_fps"].as_f64().unwrap();
+    assert!(fps.is_finite() && fps > 0.0, "{line}");
+}

@@ -371,6 +371,7 @@ fn the_training_distribution_task_files_are_the_envs_training_distributions() {
         ("cheetah-training.toml", EnvKind::Cheetah),
         ("ant-training.toml", EnvKind::Ant),
         ("arm-training.toml", EnvKind::Arm),
+        ("pier-training.toml", EnvKind::CheetahPier),
     ] {
         let task = envs::Task::load(&dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(task.env, kind, "{file}");
