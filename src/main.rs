@@ -292,8 +292,8 @@ enum Bench {
         /// Frames per size.
         #[arg(long, value_parser = at_least_one, default_value_t = 200)]
         frames: usize,
-        /// Comma-separated WIDTHxHEIGHT.
-        #[arg(long, default_value = "320x240,640x480", value_delimiter = ',', value_parser = parse_size)]
+        /// Comma-separated WIDTHxHEIGHT (default 320x240,640x480; with --reach 80x64).
+        #[arg(long, value_delimiter = ',', value_parser = parse_size)]
         sizes: Vec<(usize, usize)>,
         /// With shadows.
         #[arg(long)]
@@ -556,11 +556,7 @@ fn main() -> Result<()> {
             json,
             ..
         }) => {
-            let sizes = if sizes == [(320, 240), (640, 480)] {
-                vec![(80, 64)]
-            } else {
-                sizes
-            };
+            let sizes = if sizes.is_empty() { vec![(80, 64)] } else { sizes };
             let mut value = serde_json::json!({"bench": "render", "env": "reach", "frames": frames});
             for (width, height) in sizes {
                 value[format!("{width}x{height}")] =
@@ -576,6 +572,11 @@ fn main() -> Result<()> {
             reach: false,
             json,
         }) => {
+            let sizes = if sizes.is_empty() {
+                vec![(320, 240), (640, 480)]
+            } else {
+                sizes
+            };
             let mut e = envs::Env::new(env)?;
             let mut value =
                 serde_json::json!({"bench": "render", "env": env.name(), "frames": frames, "shadows": shadows});

@@ -392,6 +392,7 @@ impl Plan<'_> {
         // MPC on the true model depends on the planner settings alone, not on any training.
         let mut key = match method {
             Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
+            // Only GBAC's rollouts depend on its test-time step.
             Method::Gbac => format!("{}\n{:?}", self.configs[t].to_toml(), loop_cfg),
             _ => format!(
                 "{}\n{:?}",
