@@ -82,6 +82,15 @@ pub struct RuleConfig {
     /// GBAC: learn a step size per parameter entry (the thesis' ψ, Meta-SGD style), starting at α.
     #[serde(default)]
     pub learn_step_sizes: bool,
+    /// GBAC: the weight of θ's own one-step loss on each window's past transitions beside the
+    /// post-update loss, so that the prior every adaptation starts from is itself accurate (0: the
+    /// thesis' objective).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub prior_weight: f32,
+}
+
+fn is_zero(w: &f32) -> bool {
+    *w == 0.0
 }
 
 /// The task an MB oracle trains on: a test task's letter (`task = "a"`), or a task of the user's
@@ -186,6 +195,14 @@ impl Config {
         let mut c = self.clone();
         c.eval.alpha = None;
         c.eval.inner_steps = None;
+        c
+    }
+
+    /// The config without what GBAC alone uses — its test-time step and its training's
+    /// `rule.prior_weight`: what the rollouts of every other rule depend on.
+    pub fn without_gbac_settings(&self) -> Config {
+        let mut c = self.without_test_adaptation();
+        c.rule.prior_weight = 0.0;
         c
     }
 
@@ -355,6 +372,10 @@ impl Config {
                     source_name: format!("{source_name}{place}"),
                     message: e.message().to_string(),
                 })?;
+        // GBAC's alone: no other rule's run depends on it (nor is retrained for it).
+        if config.rule.kind != RuleKind::Gbac {
+            config.rule.prior_weight = 0.0;
+        }
         config.base = Some(base.clone());
         config.validate(&format!("{source_name}{place}"))?;
         Ok(config)
@@ -445,6 +466,12 @@ impl Config {
             return bad(&format!(
                 "rule.alpha = {}: it must be a positive number",
                 self.rule.alpha
+            ));
+        }
+        if !(self.rule.prior_weight.is_finite() && self.rule.prior_weight >= 0.0) {
+            return bad(&format!(
+                "rule.prior_weight = {}: it must be a number of at least 0",
+                self.rule.prior_weight
             ));
         }
         if let Some(a) = self.eval.alpha {

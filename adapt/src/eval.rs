@@ -392,13 +392,9 @@ impl Plan<'_> {
         // MPC on the true model depends on the planner settings alone, not on any training.
         let mut key = match method {
             Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
-            // Only GBAC's rollouts depend on its test-time step.
+            // Only GBAC's rollouts depend on its test-time step and prior weight.
             Method::Gbac => format!("{}\n{:?}", self.configs[t].to_toml(), loop_cfg),
-            _ => format!(
-                "{}\n{:?}",
-                self.configs[t].without_test_adaptation().to_toml(),
-                loop_cfg
-            ),
+            _ => format!("{}\n{:?}", self.configs[t].without_gbac_settings().to_toml(), loop_cfg),
         };
         if let Some(mjcf) = &task.task.mjcf {
             key += &format!("\nmjcf {}", mjcf.display());

@@ -205,15 +205,18 @@ impl Learner {
         match self.rule.kind {
             RuleKind::Gbac => {
                 for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
-                    let windows: Vec<Window<f32>> = (0..t.meta_batch)
-                        .filter_map(|_| data.window(t.m, t.k, rng))
+                    let raw: Vec<(Batch, Batch)> =
+                        (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
+                    let windows: Vec<Window<f32>> = raw
+                        .iter()
                         .map(|(past, future)| Window {
-                            past: self.xy(&past),
-                            future: self.xy(&future),
+                            past: self.xy(past),
+                            future: self.xy(future),
                         })
                         .collect();
                     let l = if self.psi.is_some() {
                         let (mut g, mut gp, l) = self.meta_gradient_psi(&windows);
+                        self.add_prior_gradient(&mut g, &raw);
                         self.step(&mut g);
                         let (psi, adam) = self.psi.as_mut().expect("checked");
                         clip_by_global_norm(&mut gp, 10.0);
@@ -228,6 +231,7 @@ impl Learner {
                             self.rule.order,
                             |p, xy| self.loss(p, xy),
                         );
+                        self.add_prior_gradient(&mut g, &raw);
                         self.step(&mut g);
                         l
                     };
@@ -409,6 +413,20 @@ impl Learner {
         )
     }
 
+    /// Adds `rule.prior_weight` × the gradient of θ's one-step loss on every window's past rows.
+    fn add_prior_gradient(&self, g: &mut [Tensor<f32>], windows: &[(Batch, Batch)]) {
+        if self.rule.prior_weight == 0.0 {
+            return;
+        }
+        let mut past = Batch::default();
+        windows.iter().for_each(|(p, _)| past.append(p.clone()));
+        let prior = self.loss(&self.params.vars, &self.xy(&past));
+        let w = self.rule.prior_weight;
+        for (g, p) in g.iter_mut().zip(dynamics::grad(&prior, &self.params.vars, false)) {
+            *g = g.zip(p.value(), |g, p| g + w * p);
+        }
+    }
+
     /// One Adam step on `loss`'s gradient with respect to θ; returns the loss.
     fn descend(&mut self, loss: &Var<f32>) -> f32 {
         let mut g: Vec<Tensor<f32>> = dynamics::grad(loss, &self.params.vars, false)
@@ -568,6 +586,7 @@ fn describe(a: &Architecture) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::Path;
     use rand::SeedableRng;
 
     #[test]
@@ -586,6 +605,7 @@ mod tests {
             alpha: 0.01,
             order: Order::Second,
             learn_step_sizes: false,
+            prior_weight: 0.0,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let learner = Learner::new(arch, rule, 1e-3, &mut rng);
@@ -605,5 +625,70 @@ mod tests {
                 assert!((x - y).abs() < 1e-5 * y.abs().max(1e-3), "{x} vs {y}");
             }
         }
+    }
+
+    /// Paths of `n` transitions whose dynamics differ by a per-path sign on the second action.
+    fn tasks_dataset(paths: usize, n: usize, rng: &mut rand::rngs::StdRng) -> Dataset {
+        let mut data = Dataset::new(3, 2);
+        for p in 0..paths {
+            let sign = if p % 2 == 0 { 1.0 } else { -1.0 };
+            let mut s = vec![0.0f64; 3];
+            let mut path = Path::default();
+            path.obs.extend(&s);
+            for _ in 0..n {
+                let a: Vec<f64> = (0..2).map(|_| rng.random_range(-1.0..1.0)).collect();
+                s = vec![
+                    0.9 * s[0] + 0.3 * a[0],
+                    0.9 * s[1] + 0.3 * sign * a[1],
+                    0.9 * s[2] + 0.1 * (s[0] * a[1]).tanh(),
+                ];
+                path.act.extend(&a);
+                path.obs.extend(&s);
+            }
+            data.push(path);
+        }
+        data
+    }
+
+    #[test]
+    fn the_prior_weight_makes_gbacs_unadapted_model_more_accurate() {
+        let mut cfg = Config::preset("quick").unwrap();
+        (cfg.train.epochs, cfg.train.meta_batch, cfg.train.m, cfg.train.k) = (15, 8, 4, 4);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let data = tasks_dataset(16, 60, &mut rng);
+        let held_out = tasks_dataset(8, 60, &mut rng);
+        let prior_loss = |weight: f32| {
+            let arch = Architecture {
+                env: EnvKind::Cheetah,
+                obs: 3,
+                act: 2,
+                hidden: vec![16],
+                recurrent: false,
+                blind: vec![],
+            };
+            let rule = RuleConfig {
+                kind: RuleKind::Gbac,
+                steps: 1,
+                alpha: 0.3,
+                order: Order::Second,
+                learn_step_sizes: false,
+                prior_weight: weight,
+            };
+            let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+            let mut learner = Learner::new(arch, rule, 3e-3, &mut rng);
+            learner.fit(&data, None, &cfg, &mut rng);
+            let rows = held_out.sample(400, &mut rand::rngs::StdRng::seed_from_u64(1));
+            learner.loss(&learner.params.vars, &learner.xy(&rows)).item()
+        };
+        // A large inner step, so that the post-update loss alone leaves θ itself inaccurate.
+        let (without, with, strong) = (prior_loss(0.0), prior_loss(1.0), prior_loss(10.0));
+        assert!(
+            with < 0.9 * without,
+            "θ's one-step loss: {with} with the prior term, {without} without"
+        );
+        assert!(
+            strong < with,
+            "a larger weight, a more accurate θ: {strong} at 10, {with} at 1"
+        );
     }
 }

@@ -26,6 +26,14 @@ fn standard_resolves_the_thesis_values_per_env() {
     let slope = arm.for_env(EnvKind::CheetahSlope, "test").unwrap();
     assert_eq!((slope.rule.alpha, slope.train.k, slope.train.steps), (0.01, 16, 1000));
     assert_eq!(slope.model.blind, ["com:torso:x"]);
+    // GBAC's prior term on the ant and the arm only; no other rule carries it.
+    assert_eq!(
+        (cheetah.rule.prior_weight, ant.rule.prior_weight, arm.rule.prior_weight),
+        (0.0, 1.0, 1.0)
+    );
+    let mut ant_mb = ant.clone();
+    ant_mb.set("rule.kind", "mb", "test").unwrap();
+    assert_eq!(ant_mb.rule.prior_weight, 0.0);
 }
 
 #[test]
@@ -111,6 +119,11 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
         ("train.lr", "0.0", "train.lr = 0: it must be a positive number"),
         ("eval.alpha", "0.0", "eval.alpha = 0: it must be a positive number"),
         ("eval.inner_steps", "0", "eval.inner_steps = 0: it must be at least 1"),
+        (
+            "rule.prior_weight",
+            "-1.0",
+            "rule.prior_weight = -1: it must be a number of at least 0",
+        ),
         ("train.k", "1000", "train.m + train.k"),
     ] {
         let e = with(key, value).unwrap_or_else(|| panic!("{key} = {value} was accepted"));

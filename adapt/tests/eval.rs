@@ -68,6 +68,22 @@ fn the_eval_table_is_reproducible_and_normalized() {
     for (a, b) in third.iter().zip(&fourth) {
         assert_eq!(a.returns, b.returns);
     }
+    // GBAC's prior weight changes GBAC's model and rollouts alone: every other rollout stays cached.
+    let mut weighted = spec.config.clone();
+    weighted.set("rule.prior_weight", 1.0, "test").unwrap();
+    let changed = EvalSpec {
+        config: weighted,
+        source: spec.source.clone(),
+        tasks: spec.tasks.clone(),
+        methods: spec.methods.clone(),
+        seeds: spec.seeds,
+        dir: dir.clone(),
+    };
+    let plan = changed.plan().unwrap();
+    let missing: Vec<Method> = plan.missing().iter().map(|j| j.method).collect();
+    assert_eq!(missing, [Method::Gbac, Method::Gbac], "only GBAC's rollouts run again");
+    let toml = |name: &str| plan.model(name).unwrap().unwrap().config.to_toml();
+    assert!(toml("arm-gbac").contains("prior_weight = 1.0") && !toml("arm-mb").contains("prior_weight"));
     // GBAC's cells carry its model errors; the true model has none.
     let gbac = first.iter().find(|c| c.method == Method::Gbac).unwrap();
     assert!(gbac.pre_error.is_some() && gbac.post_error.is_some());

@@ -7,7 +7,8 @@
 //! `AUGMENT` (0/1), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
 //! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3)
 //! and `VISION` (1: the vision preset's network, with
-//! `PRETRAIN` steps of pose pretraining and `FREEZE` 0/1; frames rendered at start) in the
+//! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1 and `LAYERS` convolutions; frames rendered
+//! at start) in the
 //! environment; defaults are the quick preset's. A run folder
 //! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
 
@@ -66,6 +67,7 @@ fn main() {
             imitate::policy::VisionConfig {
                 pretrain: env("PRETRAIN", 0.0) as usize,
                 freeze: env("FREEZE", 0.0) > 0.5,
+                layers: env("LAYERS", 3.0) as usize,
                 ..preset.policy.vision.unwrap()
             }
         }),
