@@ -40,7 +40,7 @@ impl Batch {
         self.s.len() / obs_dim
     }
 
-    pub fn append(&mut self, other: Batch) {
+    fn append(&mut self, other: Batch) {
         self.s.extend(other.s);
         self.a.extend(other.a);
         self.next.extend(other.next);

@@ -10,7 +10,7 @@ use dynamics::checkpoint::{Checkpoint, CheckpointError};
 use dynamics::infer::Precision;
 use dynamics::meta::{adapt, meta_gradient, Order, Window};
 use dynamics::optim::{clip_by_global_norm, Adam};
-use dynamics::{Lstm, Mlp, Normalizer, Params, Tensor, Var};
+use dynamics::{Axis, Lstm, Mlp, Normalizer, Params, Tensor, Var};
 use envs::EnvKind;
 use rand::Rng;
 use std::path::Path;
@@ -205,18 +205,16 @@ impl Learner {
         match self.rule.kind {
             RuleKind::Gbac => {
                 for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
-                    let raw: Vec<(Batch, Batch)> =
-                        (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
-                    let windows: Vec<Window<f32>> = raw
-                        .iter()
+                    let windows: Vec<Window<f32>> = (0..t.meta_batch)
+                        .filter_map(|_| data.window(t.m, t.k, rng))
                         .map(|(past, future)| Window {
-                            past: self.xy(past),
-                            future: self.xy(future),
+                            past: self.xy(&past),
+                            future: self.xy(&future),
                         })
                         .collect();
                     let l = if self.psi.is_some() {
                         let (mut g, mut gp, l) = self.meta_gradient_psi(&windows);
-                        self.add_prior_gradient(&mut g, &raw);
+                        self.add_prior_gradient(&mut g, &windows);
                         self.step(&mut g);
                         let (psi, adam) = self.psi.as_mut().expect("checked");
                         clip_by_global_norm(&mut gp, 10.0);
@@ -231,7 +229,7 @@ impl Learner {
                             self.rule.order,
                             |p, xy| self.loss(p, xy),
                         );
-                        self.add_prior_gradient(&mut g, &raw);
+                        self.add_prior_gradient(&mut g, &windows);
                         self.step(&mut g);
                         l
                     };
@@ -414,13 +412,15 @@ impl Learner {
     }
 
     /// Adds `rule.prior_weight` × the gradient of θ's one-step loss on every window's past rows.
-    fn add_prior_gradient(&self, g: &mut [Tensor<f32>], windows: &[(Batch, Batch)]) {
+    fn add_prior_gradient(&self, g: &mut [Tensor<f32>], windows: &[Window<f32>]) {
         if self.rule.prior_weight == 0.0 {
             return;
         }
-        let mut past = Batch::default();
-        windows.iter().for_each(|(p, _)| past.append(p.clone()));
-        let prior = self.loss(&self.params.vars, &self.xy(&past));
+        let rows = |pick: fn(&Window<f32>) -> &Var<f32>| {
+            Var::concat(&windows.iter().map(|w| pick(w).clone()).collect::<Vec<_>>(), Axis::Rows)
+        };
+        let past = (rows(|w| &w.past.0), rows(|w| &w.past.1));
+        let prior = self.loss(&self.params.vars, &past);
         let w = self.rule.prior_weight;
         for (g, p) in g.iter_mut().zip(dynamics::grad(&prior, &self.params.vars, false)) {
             *g = g.zip(p.value(), |g, p| g + w * p);
@@ -589,16 +589,21 @@ mod tests {
     use crate::data::Path;
     use rand::SeedableRng;
 
-    #[test]
-    fn rbac_chunked_gradient_equals_the_whole_batch_gradient() {
-        let arch = Architecture {
+    /// A small model of 3 observations and 2 actions.
+    fn small(hidden: usize, recurrent: bool) -> Architecture {
+        Architecture {
             env: EnvKind::Cheetah,
             obs: 3,
             act: 2,
-            hidden: vec![8],
-            recurrent: true,
+            hidden: vec![hidden],
+            recurrent,
             blind: vec![],
-        };
+        }
+    }
+
+    #[test]
+    fn rbac_chunked_gradient_equals_the_whole_batch_gradient() {
+        let arch = small(8, true);
         let rule = RuleConfig {
             kind: RuleKind::Rbac,
             steps: 1,
@@ -658,14 +663,7 @@ mod tests {
         let data = tasks_dataset(16, 60, &mut rng);
         let held_out = tasks_dataset(8, 60, &mut rng);
         let prior_loss = |weight: f32| {
-            let arch = Architecture {
-                env: EnvKind::Cheetah,
-                obs: 3,
-                act: 2,
-                hidden: vec![16],
-                recurrent: false,
-                blind: vec![],
-            };
+            let arch = small(16, false);
             let rule = RuleConfig {
                 kind: RuleKind::Gbac,
                 steps: 1,
