@@ -87,10 +87,19 @@ pub struct RuleConfig {
     /// thesis' objective).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub prior_weight: f32,
+    /// GBAC: the model reads a learned context vector of this many entries beside (s, a), and the
+    /// inner step (size α) changes only that vector (CAVIA, Zintgraf et al. 2019) instead of every
+    /// weight; 0: every weight (the thesis).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub context: usize,
 }
 
 fn is_zero(w: &f32) -> bool {
     *w == 0.0
+}
+
+fn is_zero_usize(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The task an MB oracle trains on: a test task's letter (`task = "a"`), or a task of the user's
@@ -199,10 +208,11 @@ impl Config {
     }
 
     /// The config without what GBAC alone uses — its test-time step and its training's
-    /// `rule.prior_weight`: what the rollouts of every other rule depend on.
+    /// `rule.prior_weight` and `rule.context`: what the rollouts of every other rule depend on.
     pub fn without_gbac_settings(&self) -> Config {
         let mut c = self.without_test_adaptation();
         c.rule.prior_weight = 0.0;
+        c.rule.context = 0;
         c
     }
 
@@ -375,6 +385,7 @@ impl Config {
         // GBAC's alone: no other rule's run depends on it (nor is retrained for it).
         if config.rule.kind != RuleKind::Gbac {
             config.rule.prior_weight = 0.0;
+            config.rule.context = 0;
         }
         config.base = Some(base.clone());
         config.validate(&format!("{source_name}{place}"))?;
@@ -472,6 +483,12 @@ impl Config {
             return bad(&format!(
                 "rule.prior_weight = {}: it must be a number of at least 0",
                 self.rule.prior_weight
+            ));
+        }
+        if self.rule.context > 0 && self.rule.learn_step_sizes {
+            return bad(&format!(
+                "rule.context = {}: a context step has one step size, α; it cannot be combined with rule.learn_step_sizes",
+                self.rule.context
             ));
         }
         if let Some(a) = self.eval.alpha {

@@ -8,7 +8,7 @@ use crate::data::{Batch, Dataset, Norms};
 use crate::model::{LstmDynamics, MlpDynamics, Planning, Scaling};
 use dynamics::checkpoint::{Checkpoint, CheckpointError};
 use dynamics::infer::Precision;
-use dynamics::meta::{adapt, meta_gradient, Order, Window};
+use dynamics::meta::{adapt_from, meta_gradient_from, Order, Window};
 use dynamics::optim::{clip_by_global_norm, Adam};
 use dynamics::{Axis, Lstm, Mlp, Normalizer, Params, Tensor, Var};
 use envs::EnvKind;
@@ -31,6 +31,13 @@ pub struct Architecture {
     /// policy drives far outside the range the training data covered.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub blind: Vec<usize>,
+    /// Entries of the learned context input (`rule.context`; the MLP's last parameter).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub context: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The network: an MLP (MB, MB+DE, GBAC) or an LSTM (RBAC).
@@ -45,7 +52,7 @@ impl Net {
         if arch.recurrent {
             Net::Lstm(Lstm::new(inputs, arch.hidden[0], arch.hidden.len(), arch.obs))
         } else {
-            Net::Mlp(Mlp::new(inputs, &arch.hidden, arch.obs))
+            Net::Mlp(Mlp::new(inputs, &arch.hidden, arch.obs).with_bias_transform(arch.context))
         }
     }
 
@@ -221,8 +228,9 @@ impl Learner {
                         adam.step(psi, &gp);
                         l
                     } else {
-                        let (mut g, l) = meta_gradient(
+                        let (mut g, l) = meta_gradient_from(
                             &self.params,
+                            self.first_adapted(self.rule.kind),
                             &windows,
                             self.rule.steps,
                             self.rule.alpha,
@@ -458,11 +466,26 @@ impl Learner {
         // First order: the inner gradients are not differentiated again at test time.
         let phi = match &self.psi {
             Some((psi, _)) if rule.kind == RuleKind::Gbac => self.inner_psi(psi, &xy, false),
-            _ => adapt(&self.params.vars, rule.steps, rule.alpha, Order::First, |p| {
-                self.loss(p, &xy)
-            }),
+            _ => adapt_from(
+                &self.params.vars,
+                self.first_adapted(rule.kind),
+                rule.steps,
+                rule.alpha,
+                Order::First,
+                |p| self.loss(p, &xy),
+            ),
         };
         self.params.with_values(phi.iter().map(|v| v.value().clone()).collect())
+    }
+
+    /// The first parameter `rule`'s inner step changes: GBAC on a model with a context input
+    /// changes only the context (the last parameter); every other step changes all of them.
+    fn first_adapted(&self, rule: RuleKind) -> usize {
+        if rule == RuleKind::Gbac && self.arch.context > 0 {
+            self.params.len() - 1
+        } else {
+            0
+        }
     }
 
     fn scaling(&self) -> Scaling {
@@ -577,8 +600,13 @@ fn describe(a: &Architecture) -> String {
     } else {
         format!(", blind to inputs {:?}", a.blind)
     };
+    let context = if a.context > 0 {
+        format!(", a {}-entry context", a.context)
+    } else {
+        String::new()
+    };
     format!(
-        "env {} with obs {}, act {}, hidden {:?}{blind}",
+        "env {} with obs {}, act {}, hidden {:?}{blind}{context}",
         a.env, a.obs, a.act, a.hidden
     )
 }
@@ -587,6 +615,7 @@ fn describe(a: &Architecture) -> String {
 mod tests {
     use super::*;
     use crate::data::Path;
+    use mpc::BatchDynamics;
     use rand::SeedableRng;
 
     /// A small model of 3 observations and 2 actions.
@@ -598,6 +627,7 @@ mod tests {
             hidden: vec![hidden],
             recurrent,
             blind: vec![],
+            context: 0,
         }
     }
 
@@ -611,6 +641,7 @@ mod tests {
             order: Order::Second,
             learn_step_sizes: false,
             prior_weight: 0.0,
+            context: 0,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let learner = Learner::new(arch, rule, 1e-3, &mut rng);
@@ -671,6 +702,7 @@ mod tests {
                 order: Order::Second,
                 learn_step_sizes: false,
                 prior_weight: weight,
+                context: 0,
             };
             let mut rng = rand::rngs::StdRng::seed_from_u64(9);
             let mut learner = Learner::new(arch, rule, 3e-3, &mut rng);
@@ -687,6 +719,68 @@ mod tests {
         assert!(
             strong < with,
             "a larger weight, a more accurate θ: {strong} at 10, {with} at 1"
+        );
+    }
+
+    #[test]
+    fn gbac_with_a_context_adapts_only_the_context_and_that_lowers_the_error() {
+        let mut cfg = Config::preset("quick").unwrap();
+        (cfg.train.epochs, cfg.train.meta_batch, cfg.train.m, cfg.train.k) = (80, 8, 4, 4);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let data = tasks_dataset(16, 60, &mut rng);
+        let held_out = tasks_dataset(8, 60, &mut rng);
+        let rule = RuleConfig {
+            kind: RuleKind::Gbac,
+            steps: 1,
+            alpha: 1.0,
+            order: Order::Second,
+            learn_step_sizes: false,
+            prior_weight: 0.0,
+            context: 2,
+        };
+        let arch = Architecture {
+            context: 2,
+            ..small(16, false)
+        };
+        let mut learner = Learner::new(arch, rule.clone(), 3e-3, &mut rng);
+        learner.fit(&data, None, &cfg, &mut rng);
+        let (mut pre, mut post) = (0.0, 0.0);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        for _ in 0..50 {
+            let (past, future) = held_out.window(4, 4, &mut rng).unwrap();
+            let phi = learner.adapt(&rule, &past);
+            let last = phi.len() - 1;
+            for (i, (a, b)) in phi.vars.iter().zip(&learner.params.vars).enumerate() {
+                let moved = a.value().data() != b.value().data();
+                assert_eq!(moved, i == last, "parameter {} moved = {moved}", phi.names[i]);
+            }
+            let xy = learner.xy(&future);
+            pre += learner.loss(&learner.params.vars, &xy).item();
+            post += learner.loss(&phi.vars, &xy).item();
+            // The planner's frozen model predicts what the graph does, context included.
+            let Planning::Mlp(model) = learner.planning(&phi, Precision::F32) else {
+                unreachable!("an MLP")
+            };
+            let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+            let (states, actions) = (f32s(&future.s), f32s(&future.a));
+            let mut next = vec![0.0; states.len()];
+            model.predict(&mut model.workspace(future.rows(3)), &states, &actions, &mut next);
+            let Net::Mlp(mlp) = &learner.net else { unreachable!() };
+            let out = mlp.forward(&phi.vars, &xy.0);
+            let d = &learner.norms.delta;
+            for (i, &n) in next.iter().enumerate() {
+                let c = i % 3;
+                let graph = future.s[i] + d.mean[c] + d.std[c] * out.value().data()[i] as f64;
+                assert!(
+                    (n as f64 - graph).abs() < 1e-4,
+                    "row {} entry {c}: planner {n}, graph {graph}",
+                    i / 3
+                );
+            }
+        }
+        assert!(
+            post < 0.7 * pre,
+            "held-out future loss: {post} after the context step, {pre} before"
         );
     }
 }

@@ -126,7 +126,7 @@ impl MlpDynamics {
             Precision::Bf16 => FrozenMlp::Bf16(MlpBf16::new(mlp, params)?),
         };
         let (inputs, outputs, _) = net.shape();
-        let act = inputs - scaling.s() - mlp.bias_transform;
+        let act = inputs - scaling.s();
         assert_eq!(outputs, scaling.s(), "MlpDynamics: the MLP's outputs are not the state");
         Ok(Self { net, scaling, act })
     }

@@ -101,6 +101,7 @@ pub fn architecture(cfg: &Config, env: &Env) -> Result<Architecture, TrainError>
         },
         recurrent,
         blind,
+        context: cfg.rule.context,
     })
 }
 

@@ -34,6 +34,15 @@ fn standard_resolves_the_thesis_values_per_env() {
     let mut ant_mb = ant.clone();
     ant_mb.set("rule.kind", "mb", "test").unwrap();
     assert_eq!(ant_mb.rule.prior_weight, 0.0);
+    // So is its context step: an MB run and GBAC's other rules' rollouts do not depend on it.
+    let mut context = cheetah.clone();
+    context.set("rule.context", 8i64, "test").unwrap();
+    assert_eq!(
+        (context.rule.context, context.without_gbac_settings().rule.context),
+        (8, 0)
+    );
+    context.set("rule.kind", "mb", "test").unwrap();
+    assert_eq!(context.rule.context, 0);
 }
 
 #[test]
@@ -130,6 +139,18 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
         assert!(e.contains("q.toml") && e.contains(expected), "{key} = {value}: {e}");
     }
     assert!(with("train.m", "8").is_none(), "a value in range is accepted");
+    let mut doc: toml::Table = toml::from_str(quick).unwrap();
+    let rule = doc["rule"].as_table_mut().unwrap();
+    rule.insert("kind".into(), "gbac".into());
+    rule.insert("context".into(), 8.into());
+    rule.insert("learn_step_sizes".into(), true.into());
+    let e = Config::from_toml(&toml::to_string(&doc).unwrap(), "q.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("q.toml") && e.contains("rule.context = 8") && e.contains("rule.learn_step_sizes"),
+        "{e}"
+    );
 }
 
 #[test]

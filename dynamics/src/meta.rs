@@ -25,10 +25,25 @@ pub fn adapt<T: Float>(
     order: Order,
     loss: impl Fn(&[Var<T>]) -> Var<T>,
 ) -> Vec<Var<T>> {
+    adapt_from(theta, 0, steps, alpha, order, loss)
+}
+
+/// [`adapt`] changing only `theta[first..]`; the others stay θ's (CAVIA-style context
+/// adaptation when the tail is a context vector).
+pub fn adapt_from<T: Float>(
+    theta: &[Var<T>],
+    first: usize,
+    steps: usize,
+    alpha: T,
+    order: Order,
+    loss: impl Fn(&[Var<T>]) -> Var<T>,
+) -> Vec<Var<T>> {
     let mut phi = theta.to_vec();
     for _ in 0..steps {
-        let g = grad(&loss(&phi), &phi, order == Order::Second);
-        phi = phi.iter().zip(&g).map(|(p, g)| p.sub_scaled(g, alpha)).collect();
+        let g = grad(&loss(&phi), &phi[first..], order == Order::Second);
+        for (p, g) in phi[first..].iter_mut().zip(&g) {
+            *p = p.sub_scaled(g, alpha);
+        }
     }
     phi
 }
@@ -61,11 +76,25 @@ pub fn meta_gradient<T: Float>(
     order: Order,
     loss: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
 ) -> (Vec<Tensor<T>>, T) {
+    meta_gradient_from(theta, 0, windows, steps, alpha, order, loss)
+}
+
+/// [`meta_gradient`] with inner steps that change only `theta[first..]` ([`adapt_from`]); the
+/// meta-gradient is still with respect to all of θ.
+pub fn meta_gradient_from<T: Float>(
+    theta: &Params<T>,
+    first: usize,
+    windows: &[Window<T>],
+    steps: usize,
+    alpha: T,
+    order: Order,
+    loss: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
+) -> (Vec<Tensor<T>>, T) {
     use rayon::prelude::*;
     let per_task: Vec<(Vec<Tensor<T>>, T)> = windows
         .par_iter()
         .map(|w| {
-            let phi = adapt(&theta.vars, steps, alpha, order, |p| loss(p, &w.past));
+            let phi = adapt_from(&theta.vars, first, steps, alpha, order, |p| loss(p, &w.past));
             let l = loss(&phi, &w.future);
             let g = grad(&l, &theta.vars, false)
                 .into_iter()

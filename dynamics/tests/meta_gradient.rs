@@ -1,7 +1,7 @@
 //! The whole GBAC/MAML meta-gradient of a 2-hidden-layer MLP against finite differences of
 //! L_future(θ − α∇L_past(θ)), and the first-order and Reptile variants against their definitions.
 
-use dynamics::meta::{adapt, reptile, Order};
+use dynamics::meta::{adapt, adapt_from, reptile, Order};
 use dynamics::optim::Sgd;
 use dynamics::{grad, Mlp, Params, Tensor, Var};
 use rand::rngs::StdRng;
@@ -13,12 +13,28 @@ struct Problem {
     past: (Var<f64>, Var<f64>),
     future: (Var<f64>, Var<f64>),
     alpha: f64,
+    /// The first parameter the inner step changes (0: all of them).
+    first: usize,
 }
 
 fn problem(seed: u64) -> Problem {
+    problem_of(seed, Mlp::new(3, &[8, 8], 2))
+}
+
+/// An MLP with a 2-d context input (the bias transformation) whose inner step changes only the
+/// context, at a step size of the size context adaptation uses.
+fn context_problem(seed: u64) -> Problem {
+    let p = problem_of(seed, Mlp::new(3, &[8, 8], 2).with_bias_transform(2));
+    Problem {
+        first: p.theta.len() - 1,
+        alpha: 1.0,
+        ..p
+    }
+}
+
+fn problem_of(seed: u64, mlp: Mlp) -> Problem {
     let rng = &mut StdRng::seed_from_u64(seed);
     // tanh-free ReLU net: second-order terms come from products of layers, as in the dynamics model.
-    let mlp = Mlp::new(3, &[8, 8], 2);
     let mut theta: Params<f64> = mlp.init(rng);
     // Non-zero biases so that the ReLU pattern is generic.
     let shifted = theta
@@ -38,6 +54,7 @@ fn problem(seed: u64) -> Problem {
         past: data(6),
         future: data(5),
         alpha: 0.3,
+        first: 0,
     }
 }
 
@@ -49,13 +66,17 @@ impl Problem {
     /// L_future after `steps` inner steps, as a plain number (inner gradients not recorded).
     fn objective(&self, theta: &[Tensor<f64>], steps: usize) -> f64 {
         let vars: Vec<_> = theta.iter().cloned().map(Var::param).collect();
-        let phi = adapt(&vars, steps, self.alpha, Order::First, |p| self.loss(p, &self.past));
+        let phi = adapt_from(&vars, self.first, steps, self.alpha, Order::First, |p| {
+            self.loss(p, &self.past)
+        });
         let phi: Vec<_> = phi.iter().map(Var::detach).collect();
         self.loss(&phi, &self.future).item()
     }
 
     fn meta_gradient(&self, steps: usize, order: Order) -> Vec<Tensor<f64>> {
-        let phi = adapt(&self.theta.vars, steps, self.alpha, order, |p| self.loss(p, &self.past));
+        let phi = adapt_from(&self.theta.vars, self.first, steps, self.alpha, order, |p| {
+            self.loss(p, &self.past)
+        });
         grad(&self.loss(&phi, &self.future), &self.theta.vars, false)
             .iter()
             .map(|g| g.value().clone())
@@ -109,6 +130,38 @@ fn second_order_meta_gradient_matches_finite_differences_one_and_two_steps() {
         let first = p.meta_gradient(steps, Order::First);
         let fo_err = max_relative_error(&first, &numeric);
         assert!(fo_err > 1e-2, "{steps} step(s): FOMAML is indistinguishable from MAML ({fo_err}); the test would not catch a dropped second-order term");
+    }
+}
+
+#[test]
+fn context_adaptation_changes_only_the_context_and_its_meta_gradient_is_exact() {
+    for steps in [1, 2] {
+        let p = context_problem(10 + steps as u64);
+        let phi = adapt_from(&p.theta.vars, p.first, steps, p.alpha, Order::First, |x| {
+            p.loss(x, &p.past)
+        });
+        for (i, (a, b)) in phi.iter().zip(&p.theta.vars).enumerate() {
+            let moved = a.value().data().iter().zip(b.value().data()).any(|(a, b)| a != b);
+            assert_eq!(moved, i == p.first, "{steps} step(s): parameter {i} moved = {moved}");
+        }
+        let before = p.loss(&p.theta.vars, &p.past).item();
+        let after = p.loss(&phi, &p.past).item();
+        assert!(
+            after < before,
+            "{steps} step(s): the context step did not lower the past loss ({before} -> {after})"
+        );
+        let exact = p.meta_gradient(steps, Order::Second);
+        let numeric = finite_differences(&p, steps);
+        let err = max_relative_error(&exact, &numeric);
+        assert!(
+            err < 1e-5,
+            "{steps} context step(s): meta-gradient relative error {err}"
+        );
+        let fo_err = max_relative_error(&p.meta_gradient(steps, Order::First), &numeric);
+        assert!(
+            fo_err > 1e-2,
+            "{steps} step(s): the first-order gradient matches too ({fo_err})"
+        );
     }
 }
 
