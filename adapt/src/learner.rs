@@ -686,24 +686,36 @@ mod tests {
         data
     }
 
-    #[test]
-    fn the_prior_weight_makes_gbacs_unadapted_model_more_accurate() {
+    /// GBAC's rule with one second-order step of `alpha`.
+    fn gbac(alpha: f32, prior_weight: f32, context: usize) -> RuleConfig {
+        RuleConfig {
+            kind: RuleKind::Gbac,
+            steps: 1,
+            alpha,
+            order: Order::Second,
+            learn_step_sizes: false,
+            prior_weight,
+            context,
+        }
+    }
+
+    /// `quick` with `epochs` of meta-batches of 8 windows of 4 + 4, and training and held-out
+    /// paths of the two tasks.
+    fn two_tasks(epochs: usize) -> (Config, rand::rngs::StdRng, Dataset, Dataset) {
         let mut cfg = Config::preset("quick").unwrap();
-        (cfg.train.epochs, cfg.train.meta_batch, cfg.train.m, cfg.train.k) = (15, 8, 4, 4);
+        (cfg.train.epochs, cfg.train.meta_batch, cfg.train.m, cfg.train.k) = (epochs, 8, 4, 4);
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let data = tasks_dataset(16, 60, &mut rng);
         let held_out = tasks_dataset(8, 60, &mut rng);
+        (cfg, rng, data, held_out)
+    }
+
+    #[test]
+    fn the_prior_weight_makes_gbacs_unadapted_model_more_accurate() {
+        let (cfg, _, data, held_out) = two_tasks(15);
         let prior_loss = |weight: f32| {
             let arch = small(16, false);
-            let rule = RuleConfig {
-                kind: RuleKind::Gbac,
-                steps: 1,
-                alpha: 0.3,
-                order: Order::Second,
-                learn_step_sizes: false,
-                prior_weight: weight,
-                context: 0,
-            };
+            let rule = gbac(0.3, weight, 0);
             let mut rng = rand::rngs::StdRng::seed_from_u64(9);
             let mut learner = Learner::new(arch, rule, 3e-3, &mut rng);
             learner.fit(&data, None, &cfg, &mut rng);
@@ -724,20 +736,8 @@ mod tests {
 
     #[test]
     fn gbac_with_a_context_adapts_only_the_context_and_that_lowers_the_error() {
-        let mut cfg = Config::preset("quick").unwrap();
-        (cfg.train.epochs, cfg.train.meta_batch, cfg.train.m, cfg.train.k) = (80, 8, 4, 4);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
-        let data = tasks_dataset(16, 60, &mut rng);
-        let held_out = tasks_dataset(8, 60, &mut rng);
-        let rule = RuleConfig {
-            kind: RuleKind::Gbac,
-            steps: 1,
-            alpha: 1.0,
-            order: Order::Second,
-            learn_step_sizes: false,
-            prior_weight: 0.0,
-            context: 2,
-        };
+        let (cfg, mut rng, data, held_out) = two_tasks(80);
+        let rule = gbac(1.0, 0.0, 2);
         let arch = Architecture {
             context: 2,
             ..small(16, false)
