@@ -364,6 +364,9 @@ fn curve_panel<DB: DrawingBackend>(
             chart
                 .configure_mesh()
                 .x_desc("iteration")
+                // Iterations are whole numbers: one label each, up to a dozen.
+                .x_labels(n.min(12))
+                .x_label_formatter(&|v| format!("{v:.0}"))
                 .y_desc(y_desc)
                 .label_style(("sans-serif", 13))
                 .draw()
