@@ -85,21 +85,19 @@ pub struct RuleConfig {
     /// GBAC: the weight of θ's own one-step loss on each window's past transitions beside the
     /// post-update loss, so that the prior every adaptation starts from is itself accurate (0: the
     /// thesis' objective).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub prior_weight: f32,
     /// GBAC: the model reads a learned context vector of this many entries beside (s, a), and the
     /// inner step (size α) changes only that vector (CAVIA, Zintgraf et al. 2019) instead of every
     /// weight; 0: every weight (the thesis).
-    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub context: usize,
 }
 
-fn is_zero(w: &f32) -> bool {
-    *w == 0.0
-}
-
-fn is_zero_usize(n: &usize) -> bool {
-    *n == 0
+/// Whether a field holds its default (0 for numbers): such fields are left out of written
+/// configs and checkpoints, so that files from before the field existed read the same.
+pub(crate) fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
 }
 
 /// The task an MB oracle trains on: a test task's letter (`task = "a"`), or a task of the user's

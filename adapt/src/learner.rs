@@ -32,12 +32,8 @@ pub struct Architecture {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub blind: Vec<usize>,
     /// Entries of the learned context input (`rule.context`; the MLP's last parameter).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::config::is_default")]
     pub context: usize,
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 /// The network: an MLP (MB, MB+DE, GBAC) or an LSTM (RBAC).
