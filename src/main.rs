@@ -111,6 +111,10 @@ enum Command {
     Rollout {
         #[arg(long)]
         checkpoint: PathBuf,
+        /// More MLP checkpoints (comma-separated) planning with the checkpoint's model as one
+        /// ensemble: predictions averaged, each member adapted by the rule (PETS-style).
+        #[arg(long, value_delimiter = ',')]
+        ensemble: Vec<PathBuf>,
         /// A test task letter (a–m); default: the checkpoint's env unperturbed.
         #[arg(long, conflicts_with = "task_file")]
         task: Option<char>,
@@ -638,6 +642,7 @@ fn main() -> Result<()> {
         }
         Command::Rollout {
             checkpoint,
+            ensemble,
             task,
             task_file,
             rule,
@@ -664,6 +669,7 @@ fn main() -> Result<()> {
             };
             let spec = run::RolloutSpec {
                 checkpoint,
+                ensemble,
                 task,
                 rules: if compare.is_empty() {
                     rule.into_iter().collect()

@@ -4,7 +4,7 @@ use crate::video::{self, Recording};
 use crate::{plots, runlog};
 use adapt::closed_loop::{self, LoopConfig, Rollout};
 use adapt::config::{Config, RuleConfig, RuleKind};
-use adapt::learner::Learner;
+use adapt::learner::{describe, Architecture, Learner};
 use adapt::runlock::RunLock;
 use anyhow::{bail, Context, Result};
 use dynamics::infer::{NoAmx, Precision};
@@ -185,6 +185,9 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
 /// What a rollout command runs.
 pub struct RolloutSpec {
     pub checkpoint: PathBuf,
+    /// More MLP checkpoints of the same env that plan with the checkpoint's model as one ensemble
+    /// (their predictions averaged, each adapted by the rule); the checkpoint's config runs it.
+    pub ensemble: Vec<PathBuf>,
     /// What to run (default: the checkpoint's env unperturbed).
     pub task: Option<Task>,
     /// The update rules to run on the same seed (one, or several side by side with `--compare`);
@@ -215,7 +218,8 @@ pub struct RolloutOutcome {
 /// What every rollout of one command shares: the model, the resolved config, the task's env.
 struct Setup {
     checkpoint: PathBuf,
-    learner: Learner,
+    /// The checkpoint's model, then the ensemble's other members.
+    members: Vec<Learner>,
     cfg: Config,
     env: Env,
     loop_cfg: LoopConfig,
@@ -235,6 +239,16 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
             spec.checkpoint.display(),
             learner.arch.env,
             task.env
+        );
+    }
+    let mut members = vec![learner];
+    for path in &spec.ensemble {
+        members.push(ensemble_member(path, &members[0].arch)?);
+    }
+    if members.len() > 1 && members[0].arch.recurrent {
+        bail!(
+            "checkpoint {}: an LSTM (RBAC) model cannot plan in an ensemble (--ensemble takes MLP models)",
+            spec.checkpoint.display()
         );
     }
     let env = task.env()?;
@@ -263,11 +277,29 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
     Ok(Setup {
         checkpoint: spec.checkpoint.clone(),
         label: format!("{}, {}", task.env, task.describe()),
-        learner,
+        members,
         cfg,
         env,
         loop_cfg,
     })
+}
+
+/// Loads one more member of an ensemble: an MLP for the same env, observations and actions as
+/// the checkpoint's model `first` (its width, data and normalizers may differ).
+fn ensemble_member(path: &Path, first: &Architecture) -> Result<Learner> {
+    let (member, _) = Learner::load(path, None)?;
+    let a = &member.arch;
+    if a.recurrent || (a.env, a.obs, a.act) != (first.env, first.obs, first.act) {
+        bail!(
+            "--ensemble {}: a member must be an MLP for {} with {} observations and {} actions; it is {}",
+            path.display(),
+            first.env,
+            first.obs,
+            first.act,
+            describe(a)
+        );
+    }
+    Ok(member)
 }
 
 /// One closed-loop rollout with `rule`, and a snapshot every `stride` steps for the scene and
@@ -278,7 +310,7 @@ fn record(s: &Setup, rule: &RuleConfig, stride: usize) -> Result<(Rollout, Recor
     bar.set_message(format!("rollout ({:?})", rule.kind));
     bar.set_length(s.loop_cfg.steps as u64);
     let mut frames = vec![];
-    let rollout = closed_loop::run(&s.learner, rule, &mut env, &s.loop_cfg, |t, env| {
+    let rollout = closed_loop::run(&s.members, rule, &mut env, &s.loop_cfg, |t, env| {
         bar.set_position(t as u64 + 1);
         if t % stride == 0 {
             frames.push((t, Snapshot::of(env)));
@@ -322,8 +354,12 @@ fn write_run(
     };
     let loop_cfg = &s.loop_cfg;
     let md = format!(
-        "# Rollout\n\n- checkpoint: `{}`\n- env: {}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
+        "# Rollout\n\n- checkpoint: `{}`{}\n- env: {}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
         s.checkpoint.display(),
+        match s.members.len() {
+            1 => String::new(),
+            n => format!(" and {} more ensemble members (predictions averaged)", n - 1),
+        },
         s.label,
         rule.kind,
         rule.alpha,
@@ -422,7 +458,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
 /// every rule).
 fn rules(s: &Setup, spec: &RolloutSpec) -> Vec<RuleConfig> {
     let kinds = match spec.rules.is_empty() {
-        true => vec![s.learner.rule.kind],
+        true => vec![s.members[0].rule.kind],
         false => spec.rules.clone(),
     };
     kinds
@@ -430,7 +466,7 @@ fn rules(s: &Setup, spec: &RolloutSpec) -> Vec<RuleConfig> {
         .map(|kind| {
             let rule = s.cfg.test_rule(&RuleConfig {
                 kind,
-                ..s.learner.rule.clone()
+                ..s.members[0].rule.clone()
             });
             RuleConfig {
                 alpha: spec.adaptation.0.unwrap_or(rule.alpha),
@@ -500,6 +536,7 @@ pub fn demo(
     let steps = ck.meta::<Config>("config")?.eval.steps;
     rollout(&RolloutSpec {
         checkpoint,
+        ensemble: vec![],
         task: Some(Task {
             env: EnvKind::Cheetah,
             description: Some("front thigh disabled half-way".into()),

@@ -327,3 +327,52 @@ fn a_second_writer_of_a_run_folder_is_refused_and_a_dead_ones_lock_is_taken_over
     let (ok, _, err) = limber(&["train", "--out", dir.to_str().unwrap(), "--resume"]);
     assert!(ok, "{err}");
 }
+
+#[test]
+fn an_ensemble_plans_as_one_model_and_refuses_a_member_for_another_env() {
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/cheetah_gbac.safetensors");
+    let dir = temp("ensemble");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec!["rollout", "--checkpoint", demo, "--task", "a", "--steps", "30"];
+        args.extend(["--candidates", "200", "--json", "--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        let (ok, stdout, err) = limber(&args);
+        let last = stdout
+            .lines()
+            .last()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap());
+        (
+            ok,
+            last,
+            err,
+            std::fs::read_to_string(out.join("summary.md")).unwrap_or_default(),
+        )
+    };
+    let (ok, alone, err, _) = run("alone", &[]);
+    assert!(ok, "{err}");
+    // The mean of a model's predictions with its own is its prediction: the same rollout.
+    let (ok, twice, err, summary) = run("twice", &["--ensemble", demo]);
+    assert!(ok, "{err}");
+    assert_eq!(alone.unwrap()["return"], twice.unwrap()["return"]);
+    assert!(summary.contains("1 more ensemble members"), "{summary}");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/adapt/tests/small.toml");
+    let ant = dir.join("ant");
+    let (ok, _, err) = limber(&[
+        "train",
+        "--config",
+        config,
+        "--env",
+        "ant",
+        "--out",
+        ant.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let ant = ant.join("checkpoint.safetensors");
+    let (ok, _, err, _) = run("mixed", &["--ensemble", ant.to_str().unwrap()]);
+    let line = err.lines().find(|l| l.starts_with("Error:")).unwrap_or(&err);
+    assert!(
+        !ok && line.contains("--ensemble") && line.contains("env ant") && line.contains("cheetah"),
+        "{err}"
+    );
+}

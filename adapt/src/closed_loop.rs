@@ -7,6 +7,7 @@ use crate::data::{Batch, Path};
 use crate::learner::Learner;
 use crate::model::{Planning, PlanningWorkspace};
 use dynamics::infer::Precision;
+use dynamics::Params;
 use envs::{Env, EnvError};
 use mpc::{BatchDynamics, CommandFilter, Limits, Planner, PlannerKind, QpConfig};
 use rand::rngs::StdRng;
@@ -183,13 +184,15 @@ pub fn planner_reward(env: &Env) -> impl Fn(&[f32], &[f32], &[f32], &mut [f32]) 
     move |s, a, n, out| reward.batch(s, a, n, out)
 }
 
-/// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`.
+/// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`, with
+/// one model or an ensemble of MLP `members` (their predictions averaged; each adapts on the same
+/// window; the K-step errors are in the first member's units).
 /// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) carries its hidden
 /// state over the episode, advanced with every real transition (pre-update = the zero state).
 /// The planner keeps its warm start (iCEM, MPPI) from step to step. `on_step(t, env)` sees the env
 /// after each step (progress bars, snapshots for videos).
 pub fn run(
-    learner: &Learner,
+    members: &[Learner],
     rule: &RuleConfig,
     env: &mut Env,
     cfg: &LoopConfig,
@@ -199,14 +202,17 @@ pub fn run(
     let reward = planner_reward(env);
     let mut planner = cfg.planner(a);
     let mut filter = cfg.command_filter(a, env.dt());
-    let prior = learner.planning(&learner.params, cfg.precision);
+    let planning = |params: &dyn Fn(&Learner) -> Params<f32>| {
+        Planning::ensemble(members.iter().map(|l| l.planning(&params(l), cfg.precision)).collect())
+    };
+    let prior = planning(&|l| l.params.clone());
     let mut ws = prior.workspace(1);
     let k = cfg.error_horizon;
     let mut models: VecDeque<Planning> = VecDeque::with_capacity(k + 1);
     // RBAC: the episode's hidden state, advanced with each real transition.
     let mut recurrent = match &prior {
         Planning::Lstm(l) => Some(l.clone()),
-        Planning::Mlp(_) => None,
+        Planning::Mlp(_) | Planning::Ensemble(_) => None,
     };
     let mut path = Path {
         obs: env.reset(cfg.seed)?,
@@ -222,7 +228,7 @@ pub fn run(
             None => {
                 let window = recent(&path, cfg.window, o, a);
                 if Learner::adapts(rule, &window) {
-                    learner.planning(&learner.adapt(rule, &window), cfg.precision)
+                    planning(&|l| l.adapt(rule, &window))
                 } else {
                     // Without adaptation the prior is the model: share it, no copy of θ*.
                     prior.clone()
@@ -270,7 +276,7 @@ pub fn run(
         models.push_back(model);
         if t + 1 >= k {
             let first = t + 1 - k;
-            let std = &learner.norms.obs.std;
+            let std = &members[0].norms.obs.std;
             records[first].pre_error = Some(k_step_error(&prior, &mut ws, &path, first, k, std));
             records[first].post_error = Some(k_step_error(&models[0], &mut ws, &path, first, k, std));
         }

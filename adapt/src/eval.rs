@@ -468,7 +468,7 @@ impl Plan<'_> {
                 if method == Method::MbDe {
                     rule.kind = RuleKind::De;
                 }
-                let r = run(learner, &rule, &mut env, &loop_cfg, |_, _| {})?;
+                let r = run(std::slice::from_ref(learner), &rule, &mut env, &loop_cfg, |_, _| {})?;
                 Outcome {
                     ret: r.total_return,
                     pre: r.pre_error_median(),

@@ -590,7 +590,8 @@ fn step_sizes(params: &Params<f32>, alpha: f32) -> Params<f32> {
     )
 }
 
-fn describe(a: &Architecture) -> String {
+/// An architecture in words, for messages about checkpoints that do not fit.
+pub fn describe(a: &Architecture) -> String {
     let blind = if a.blind.is_empty() {
         String::new()
     } else {
@@ -602,8 +603,12 @@ fn describe(a: &Architecture) -> String {
         String::new()
     };
     format!(
-        "env {} with obs {}, act {}, hidden {:?}{blind}{context}",
-        a.env, a.obs, a.act, a.hidden
+        "env {} with obs {}, act {}, {} hidden {:?}{blind}{context}",
+        a.env,
+        a.obs,
+        a.act,
+        if a.recurrent { "LSTM" } else { "MLP" },
+        a.hidden
     )
 }
 

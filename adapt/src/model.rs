@@ -323,16 +323,108 @@ impl BatchDynamics for LstmDynamics {
     }
 }
 
-/// Either planning model, so one closed loop serves MLP (MB, MB+DE, GBAC) and LSTM (RBAC) runs.
+/// Several MLP models planning as one, PETS-style (Chua et al. 2018): the prediction is the mean
+/// of the members' predictions, so a candidate sequence that exploits one member's error gains
+/// only a share of it. Each member keeps its own normalizers; planning costs a member's time each.
+pub struct MlpEnsemble {
+    members: Vec<Arc<MlpDynamics>>,
+}
+
+pub struct EnsembleWorkspace {
+    members: Vec<MlpWorkspace>,
+    next: Vec<f32>,
+}
+
+impl MlpEnsemble {
+    /// Panics without members or with members of other state or action sizes (the rollout
+    /// command checks the checkpoints first).
+    pub fn new(members: Vec<Arc<MlpDynamics>>) -> Self {
+        let first = members.first().expect("an ensemble needs a member");
+        let dims = (first.state_dim(), first.action_dim());
+        assert!(
+            members.iter().all(|m| (m.state_dim(), m.action_dim()) == dims),
+            "MlpEnsemble: members of different state or action sizes"
+        );
+        Self { members }
+    }
+
+    pub fn len(&self) -> usize {
+        self.members.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.members.is_empty()
+    }
+}
+
+impl BatchDynamics for MlpEnsemble {
+    type Workspace = EnsembleWorkspace;
+
+    fn state_dim(&self) -> usize {
+        self.members[0].state_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.members[0].action_dim()
+    }
+
+    fn workspace(&self, rows: usize) -> EnsembleWorkspace {
+        EnsembleWorkspace {
+            members: self.members.iter().map(|m| m.workspace(rows)).collect(),
+            next: vec![0.0; rows * self.state_dim()],
+        }
+    }
+
+    fn predict(&self, ws: &mut EnsembleWorkspace, states: &[f32], actions: &[f32], next: &mut [f32]) {
+        let member_next = &mut ws.next[..next.len()];
+        for (i, (m, w)) in self.members.iter().zip(&mut ws.members).enumerate() {
+            if i == 0 {
+                m.predict(w, states, actions, next);
+            } else {
+                m.predict(w, states, actions, member_next);
+                next.iter_mut().zip(member_next.iter()).for_each(|(n, p)| *n += p);
+            }
+        }
+        let share = 1.0 / self.members.len() as f32;
+        next.iter_mut().for_each(|n| *n *= share);
+    }
+
+    fn flops_per_row(&self) -> f64 {
+        self.members.iter().map(|m| m.flops_per_row()).sum()
+    }
+}
+
+/// Any planning model, so one closed loop serves MLP (MB, MB+DE, GBAC), LSTM (RBAC) and
+/// ensemble runs.
 #[derive(Clone)]
 pub enum Planning {
     Mlp(Arc<MlpDynamics>),
     Lstm(LstmDynamics),
+    Ensemble(Arc<MlpEnsemble>),
 }
 
 pub enum PlanningWorkspace {
     Mlp(MlpWorkspace),
     Lstm(LstmWorkspace),
+    Ensemble(EnsembleWorkspace),
+}
+
+impl Planning {
+    /// One model as itself; several MLPs as their [`MlpEnsemble`]. Panics on an LSTM among
+    /// several (the rollout command refuses such an ensemble with a message first).
+    pub fn ensemble(mut models: Vec<Planning>) -> Planning {
+        if models.len() == 1 {
+            return models.pop().expect("one model");
+        }
+        let members = models
+            .into_iter()
+            .map(|m| match m {
+                Planning::Mlp(m) => m,
+                _ => panic!("Planning::ensemble: only MLP models form an ensemble"),
+            })
+            .collect();
+        Planning::Ensemble(Arc::new(MlpEnsemble::new(members)))
+    }
 }
 
 impl BatchDynamics for Planning {
@@ -342,6 +434,7 @@ impl BatchDynamics for Planning {
         match self {
             Planning::Mlp(m) => m.state_dim(),
             Planning::Lstm(m) => m.state_dim(),
+            Planning::Ensemble(m) => m.state_dim(),
         }
     }
 
@@ -349,6 +442,7 @@ impl BatchDynamics for Planning {
         match self {
             Planning::Mlp(m) => m.action_dim(),
             Planning::Lstm(m) => m.action_dim(),
+            Planning::Ensemble(m) => m.action_dim(),
         }
     }
 
@@ -356,6 +450,7 @@ impl BatchDynamics for Planning {
         match self {
             Planning::Mlp(m) => PlanningWorkspace::Mlp(m.workspace(rows)),
             Planning::Lstm(m) => PlanningWorkspace::Lstm(m.workspace(rows)),
+            Planning::Ensemble(m) => PlanningWorkspace::Ensemble(m.workspace(rows)),
         }
     }
 
@@ -369,6 +464,7 @@ impl BatchDynamics for Planning {
         match (self, ws) {
             (Planning::Mlp(m), PlanningWorkspace::Mlp(w)) => m.predict(w, states, actions, next),
             (Planning::Lstm(m), PlanningWorkspace::Lstm(w)) => m.predict(w, states, actions, next),
+            (Planning::Ensemble(m), PlanningWorkspace::Ensemble(w)) => m.predict(w, states, actions, next),
             _ => panic!("Planning::predict: a workspace of the other model kind"),
         }
     }
@@ -377,6 +473,46 @@ impl BatchDynamics for Planning {
         match self {
             Planning::Mlp(m) => m.flops_per_row(),
             Planning::Lstm(m) => m.flops_per_row(),
+            Planning::Ensemble(m) => m.flops_per_row(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn member(seed: u64) -> Arc<MlpDynamics> {
+        let mlp = Mlp::new(5, &[8], 3);
+        let params = mlp.init(&mut rand::rngs::StdRng::seed_from_u64(seed));
+        Arc::new(MlpDynamics::new(&mlp, &params, Scaling::identity(3, 2)))
+    }
+
+    fn predict<D: BatchDynamics>(model: &D, states: &[f32], actions: &[f32]) -> Vec<f32> {
+        let mut next = vec![0.0; states.len()];
+        model.predict(&mut model.workspace(states.len() / 3), states, actions, &mut next);
+        next
+    }
+
+    #[test]
+    fn an_ensemble_predicts_the_mean_of_its_members() {
+        let states: Vec<f32> = (0..12).map(|i| (i as f32 * 0.37).sin()).collect();
+        let actions: Vec<f32> = (0..8).map(|i| (i as f32 * 0.91).cos()).collect();
+        let members: Vec<_> = (0..3).map(member).collect();
+        let alone: Vec<Vec<f32>> = members.iter().map(|m| predict(&**m, &states, &actions)).collect();
+        assert_ne!(alone[0], alone[1], "members with other weights predict otherwise");
+        let ensemble = Planning::ensemble(members.iter().map(|m| Planning::Mlp(m.clone())).collect());
+        assert!(matches!(ensemble, Planning::Ensemble(ref e) if e.len() == 3));
+        let mean = predict(&ensemble, &states, &actions);
+        for (i, m) in mean.iter().enumerate() {
+            let want = alone.iter().map(|p| p[i]).sum::<f32>() / 3.0;
+            assert!((m - want).abs() < 1e-6, "entry {i}: {m} against the mean {want}");
+        }
+        // One model is itself, not an ensemble of one.
+        assert!(matches!(
+            Planning::ensemble(vec![Planning::Mlp(members[0].clone())]),
+            Planning::Mlp(_)
+        ));
     }
 }

@@ -206,7 +206,8 @@ pub fn train(
                 path
             } else {
                 let loop_cfg = LoopConfig::training(cfg, t.steps, seed);
-                let rollout = run(&learner, &cfg.rule, &mut env, &loop_cfg, |s, _| {
+                let one = std::slice::from_ref(&learner);
+                let rollout = run(one, &cfg.rule, &mut env, &loop_cfg, |s, _| {
                     progress(
                         it,
                         Phase::Rollout {
@@ -304,7 +305,7 @@ fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Option<
                     }
                     Planning::Lstm(l)
                 }
-                Planning::Mlp(_) => {
+                Planning::Mlp(_) | Planning::Ensemble(_) => {
                     let window = path.transitions(t - m, m, o, a);
                     learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision)
                 }

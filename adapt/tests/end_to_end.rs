@@ -32,7 +32,14 @@ fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f
     let mut env = Env::new(cfg.env).unwrap();
     env.set_schedule(schedule);
     let loop_cfg = LoopConfig::test(cfg, cfg.eval.steps, seed);
-    let r = run(learner, &learner.rule, &mut env, &loop_cfg, |_, _| {}).unwrap();
+    let r = run(
+        std::slice::from_ref(learner),
+        &learner.rule,
+        &mut env,
+        &loop_cfg,
+        |_, _| {},
+    )
+    .unwrap();
     assert_eq!(
         r.records.iter().filter(|s| s.post_error.is_some()).count(),
         cfg.eval.steps + 1 - cfg.eval.error_horizon
@@ -191,7 +198,7 @@ fn every_planner_runs_in_the_closed_loop_seeded_and_the_filter_limits_commands()
         let mut env = Env::new(EnvKind::Cheetah).unwrap();
         env.set_schedule(suite::test_task('a').unwrap().schedule);
         run(
-            &learner,
+            std::slice::from_ref(&learner),
             &learner.rule,
             &mut env,
             &LoopConfig::test(cfg, cfg.eval.steps, 3),

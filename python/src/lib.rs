@@ -320,6 +320,7 @@ impl PyLearner {
     ) -> PyResult<Bound<'py, PyDict>> {
         let spec = RolloutSpec {
             checkpoint: self.checkpoint.clone(),
+            ensemble: vec![],
             task: task.map(self::task).transpose()?,
             rules: rule.map(rule_kind).transpose()?.into_iter().collect(),
             seed,
