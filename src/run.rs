@@ -400,7 +400,7 @@ fn write_run(
 /// side; the renderers open before any rollout, so a machine without EGL fails at once.
 pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
     let s = setup(spec)?;
-    let rules = rules(&s, spec);
+    let rules = rules(&s, spec)?;
     let mut renderers = match &spec.video {
         Some(options) => video::renderers(&vec![&s.env; rules.len()], options)?,
         None => vec![],
@@ -456,23 +456,34 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
 /// The rules a spec asks for, with the checkpoint's settings, GBAC's test-time adaptation
 /// (`eval.alpha`, `eval.inner_steps`) and the command line's `--alpha`, `--inner-steps` (for
 /// every rule).
-fn rules(s: &Setup, spec: &RolloutSpec) -> Vec<RuleConfig> {
+/// MB+DE on a model with a context input is refused without `--alpha`: it steps every weight,
+/// and the checkpoint's `rule.alpha` is the context step's (1.0), which breaks the model.
+fn rules(s: &Setup, spec: &RolloutSpec) -> Result<Vec<RuleConfig>> {
+    let trained = &s.members[0].rule;
     let kinds = match spec.rules.is_empty() {
-        true => vec![s.members[0].rule.kind],
+        true => vec![trained.kind],
         false => spec.rules.clone(),
     };
     kinds
         .into_iter()
         .map(|kind| {
+            if kind == RuleKind::De && trained.context > 0 && spec.adaptation.0.is_none() {
+                bail!(
+                    "checkpoint {}: --rule de steps every weight, and its rule.alpha = {} is the step of its {}-entry context; give --alpha",
+                    s.checkpoint.display(),
+                    trained.alpha,
+                    trained.context
+                );
+            }
             let rule = s.cfg.test_rule(&RuleConfig {
                 kind,
-                ..s.members[0].rule.clone()
+                ..trained.clone()
             });
-            RuleConfig {
+            Ok(RuleConfig {
                 alpha: spec.adaptation.0.unwrap_or(rule.alpha),
                 steps: spec.adaptation.1.unwrap_or(rule.steps),
                 ..rule
-            }
+            })
         })
         .collect()
 }
@@ -481,7 +492,7 @@ fn rules(s: &Setup, spec: &RolloutSpec) -> Vec<RuleConfig> {
 /// `video` are not used): what the Python package returns when it is not asked to write one.
 pub fn rollout_records(spec: &RolloutSpec) -> Result<Vec<(RuleKind, Rollout)>> {
     let s = setup(spec)?;
-    rules(&s, spec)
+    rules(&s, spec)?
         .iter()
         .map(|rule| Ok((rule.kind, record(&s, rule, usize::MAX)?.0)))
         .collect()

@@ -376,3 +376,42 @@ fn an_ensemble_plans_as_one_model_and_refuses_a_member_for_another_env() {
         "{err}"
     );
 }
+
+#[test]
+fn dynamic_evaluation_of_a_context_model_needs_its_own_step() {
+    let dir = temp("de-context");
+    let config = dir.with_extension("toml");
+    let small = include_str!("../adapt/tests/small.toml").replace("alpha = 0.01", "alpha = 1.0\ncontext = 4");
+    std::fs::write(&config, small).unwrap();
+    let (ok, _, err) = limber(&[
+        "train",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let ck = dir.join("checkpoint.safetensors");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "rollout",
+            "--checkpoint",
+            ck.to_str().unwrap(),
+            "--rule",
+            "de",
+            "--steps",
+            "20",
+        ];
+        args.extend(["--candidates", "50", "--out", dir.to_str().unwrap()]);
+        args.extend(extra);
+        limber(&args)
+    };
+    let (ok, _, err) = run(&[]);
+    let line = err.lines().find(|l| l.starts_with("Error:")).unwrap_or(&err);
+    assert!(
+        !ok && line.contains("rule.alpha = 1") && line.contains("--alpha"),
+        "{err}"
+    );
+    let (ok, _, err) = run(&["--alpha", "0.01"]);
+    assert!(ok, "{err}");
+}
