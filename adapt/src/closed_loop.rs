@@ -7,7 +7,6 @@ use crate::data::{Batch, Path};
 use crate::learner::Learner;
 use crate::model::{Planning, PlanningWorkspace};
 use dynamics::infer::Precision;
-use dynamics::Params;
 use envs::{Env, EnvError};
 use mpc::{BatchDynamics, CommandFilter, Limits, Planner, PlannerKind, QpConfig};
 use rand::rngs::StdRng;
@@ -202,10 +201,9 @@ pub fn run(
     let reward = planner_reward(env);
     let mut planner = cfg.planner(a);
     let mut filter = cfg.command_filter(a, env.dt());
-    let planning = |params: &dyn Fn(&Learner) -> Params<f32>| {
-        Planning::ensemble(members.iter().map(|l| l.planning(&params(l), cfg.precision)).collect())
-    };
-    let prior = planning(&|l| l.params.clone());
+    // Every member's model from its own parameters (θ* or adapted), as one planning model.
+    let planning = |model: &dyn Fn(&Learner) -> Planning| Planning::ensemble(members.iter().map(model).collect());
+    let prior = planning(&|l| l.planning(&l.params, cfg.precision));
     let mut ws = prior.workspace(1);
     let k = cfg.error_horizon;
     let mut models: VecDeque<Planning> = VecDeque::with_capacity(k + 1);
@@ -228,7 +226,7 @@ pub fn run(
             None => {
                 let window = recent(&path, cfg.window, o, a);
                 if Learner::adapts(rule, &window) {
-                    planning(&|l| l.adapt(rule, &window))
+                    planning(&|l| l.planning(&l.adapt(rule, &window), cfg.precision))
                 } else {
                     // Without adaptation the prior is the model: share it, no copy of θ*.
                     prior.clone()
