@@ -7,7 +7,7 @@
 //! `AUGMENT` (0/1), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
 //! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3)
 //! and `VISION` (1: the vision preset's network, with
-//! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1 and `LAYERS` convolutions; frames rendered
+//! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1, `LAYERS` convolutions of `FILTERS`, the last of stride `LAST_STRIDE`; frames rendered
 //! at start) in the
 //! environment; defaults are the quick preset's. A run folder
 //! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
@@ -68,6 +68,8 @@ fn main() {
                 pretrain: env("PRETRAIN", 0.0) as usize,
                 freeze: env("FREEZE", 0.0) > 0.5,
                 layers: env("LAYERS", 3.0) as usize,
+                filters: env("FILTERS", 30.0) as usize,
+                last_stride: std::env::var("LAST_STRIDE").ok().map(|s| s.parse().expect("a stride")),
                 ..preset.policy.vision.unwrap()
             }
         }),

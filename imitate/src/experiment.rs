@@ -99,6 +99,7 @@ impl ImitateConfig {
                 && v.layers >= 1
                 && v.kernel >= 1
                 && v.stride >= 1
+                && v.last_stride.is_none_or(|s| s >= 1)
                 && v.renderings >= 1
         });
         let attention = c.eval.methods.contains(&Method::LstmAttention);

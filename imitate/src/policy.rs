@@ -111,6 +111,10 @@ pub struct VisionConfig {
     pub layers: usize,
     pub kernel: usize,
     pub stride: usize,
+    /// The last convolution's stride if not `stride`: 1 gives the soft-argmax a feature map twice
+    /// as fine (20 × 16 for the preset's image), which located targets better in pose pretraining.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_stride: Option<usize>,
     /// Renderings of each training demonstration: the first as demonstrated, the others turned
     /// and mirrored at random (training adds the arena's eight symmetries to each in image space).
     pub renderings: usize,
@@ -220,13 +224,14 @@ impl Network {
         let Some(v) = self.vision() else { return vec![] };
         let (mut height, mut width, mut channels) = (v.height, v.width, 3);
         (0..v.layers)
-            .map(|_| {
+            .map(|i| {
+                let last = i + 1 == v.layers;
                 let c = Conv2d {
                     height,
                     width,
                     channels,
                     kernel: (v.kernel, v.kernel),
-                    stride: v.stride,
+                    stride: v.last_stride.filter(|_| last).unwrap_or(v.stride),
                     padding: v.kernel / 2,
                 };
                 (height, width) = c.out_hw();

@@ -22,6 +22,7 @@ const TINY_VISION: VisionConfig = VisionConfig {
     layers: 2,
     kernel: 3,
     stride: 2,
+    last_stride: None,
     renderings: 1,
     pretrain: 0,
     freeze: false,
@@ -168,6 +169,33 @@ fn vision_meta_gradients_are_exact_through_the_convolutions() {
         assert_eq!(net.obs_dim(), VISION_STATE);
         check_meta_gradient_of(&net);
     }
+    // The last convolution at stride 1 (a finer map for the soft-argmax): the same parameters
+    // read other feature points, and the gradients stay exact.
+    let finer = VisionConfig {
+        last_stride: Some(1),
+        ..TINY_VISION
+    };
+    let (coarse, fine) = (
+        tiny_with(Method::Mil, Some(TINY_VISION)),
+        tiny_with(Method::Mil, Some(finer)),
+    );
+    assert_eq!(coarse.param_shapes(), fine.param_shapes());
+    let p = coarse.init::<f64>(&mut StdRng::seed_from_u64(3));
+    let at = coarse.n_before_conv();
+    let mut rng = StdRng::seed_from_u64(4);
+    let image = Var::constant(Tensor::from_fn((2, 7 * 6 * 3), |_, _| rng.random::<f64>()));
+    let (a, b) = (
+        coarse.features(&p.vars[at..], &image),
+        fine.features(&p.vars[at..], &image),
+    );
+    let moved = a
+        .value()
+        .data()
+        .iter()
+        .zip(b.value().data())
+        .any(|(x, y)| (x - y).abs() > 1e-6);
+    assert!(moved, "last_stride changes the feature map");
+    check_meta_gradient_of(&fine);
 }
 
 #[test]
