@@ -70,6 +70,8 @@ fn main() {
                 layers: env("LAYERS", 3.0) as usize,
                 filters: env("FILTERS", 30.0) as usize,
                 last_stride: std::env::var("LAST_STRIDE").ok().map(|s| s.parse().expect("a stride")),
+                renderings: env("RENDERINGS", 4.0) as usize,
+                recolor: env("RECOLOR", 0.0) > 0.5,
                 ..preset.policy.vision.unwrap()
             }
         }),
@@ -79,7 +81,7 @@ fn main() {
     let render = |data: &Dataset, copies| {
         let v = policy.vision.as_ref()?;
         let clock = std::time::Instant::now();
-        let f = imitate::vision::Frames::render(data, v.width, v.height, copies, 0, || {}).unwrap();
+        let f = imitate::vision::Frames::render(data, v.width, v.height, (copies, v.recolor), 0, || {}).unwrap();
         eprintln!(
             "rendered {} demonstrations in {:.0} s",
             data.demos.len(),

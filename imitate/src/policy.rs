@@ -118,6 +118,10 @@ pub struct VisionConfig {
     /// Renderings of each training demonstration: the first as demonstrated, the others turned
     /// and mirrored at random (training adds the arena's eight symmetries to each in image space).
     pub renderings: usize,
+    /// Each turned rendering of a training task's demonstrations also in the colours of another
+    /// training task ([`crate::vision::recolored`]): the colours then no longer tell the task.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub recolor: bool,
     /// Steps of pose pretraining before meta-training (0: none): the convolutions learn, with a
     /// small head, where the target of a given colour is in a training frame ([`crate::pose`]).
     #[serde(default)]

@@ -37,7 +37,6 @@ struct Sample {
 
 /// A random frame of a random training rendering, in one of the arena's eight symmetries.
 fn sample(data: &Dataset, frames: &Frames, rng: &mut StdRng) -> Sample {
-    let k = data.recipe.demos_per_task;
     let i = rng.random_range(0..data.demos.len());
     let r = &frames.demos[i][rng.random_range(0..frames.demos[i].len())];
     let t = rng.random_range(0..r.pixels.len() / frames.frame_len());
@@ -49,7 +48,7 @@ fn sample(data: &Dataset, frames: &Frames, rng: &mut StdRng) -> Sample {
     Sample {
         pixels,
         targets: std::array::from_fn(|j| [obs[6 + 2 * j], obs[7 + 2 * j]]),
-        colors: data.tasks[i / k].colors.map(domain::color),
+        colors: r.task.colors.map(domain::color),
     }
 }
 

@@ -324,7 +324,10 @@ pub fn train(
         // draws what the uninterrupted one would have.
         let mut rng = StdRng::seed_from_u64(train.seed ^ (state.iteration as u64).wrapping_mul(0x9e37_79b9));
         let policy = &state.policy;
-        let demo = |i: usize, rng: &mut StdRng| match frames {
+        // With `recolor`, a task's two demonstrations are drawn from the same rendering copy `r`
+        // (the same colours); otherwise each draws its own.
+        let recolor = network.vision().is_some_and(|v| v.recolor);
+        let demo = |i: usize, r: Option<usize>, rng: &mut StdRng| match frames {
             _ if !train.augment && !frozen => plain[i].clone(),
             None => {
                 let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
@@ -335,7 +338,7 @@ pub fn train(
             Some(f) => {
                 let (r, turns, mirror) = if train.augment {
                     (
-                        rng.random_range(0..f.demos[i].len()),
+                        r.unwrap_or_else(|| rng.random_range(0..f.demos[i].len())),
                         rng.random_range(0..4),
                         rng.random_bool(0.5),
                     )
@@ -362,7 +365,11 @@ pub fn train(
                 let t = rng.random_range(0..data.tasks.len());
                 let a = rng.random_range(0..k);
                 let b = (a + rng.random_range(1..k)) % k;
-                (demo(t * k + a, &mut rng), demo(t * k + b, &mut rng))
+                let r = match frames {
+                    Some(f) if recolor && train.augment => Some(rng.random_range(0..f.demos[t * k].len())),
+                    _ => None,
+                };
+                (demo(t * k + a, r, &mut rng), demo(t * k + b, r, &mut rng))
             })
             .collect();
         let theta = &state.policy.params.vars;

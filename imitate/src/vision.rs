@@ -14,12 +14,37 @@ use std::cell::RefCell;
 use std::f64::consts::PI;
 
 /// One rendering of a demonstration: the turn and mirror applied to it
-/// ([`Trajectory::transformed`]) and its T frames, RGB bytes, row-major from the top-left.
+/// ([`Trajectory::transformed`]), the task as drawn (its own, or recoloured: [`recolored`]) and
+/// its T frames, RGB bytes, row-major from the top-left.
 #[derive(Clone, Debug)]
 pub struct Rendering {
     pub angle: f64,
     pub mirror: bool,
+    pub task: Task,
     pub pixels: Vec<u8>,
+}
+
+/// `task` with the colours of a fresh training task on the same targets: the goal's target gets
+/// the new target colour, the other two the new distractors (so the colours are not in palette
+/// order; only a vision policy, which does not read the slots, is shown such a task). Copy `c`
+/// of every demonstration of task `t` gets the same colours, so a demonstration and the one it
+/// is scored on still show one task — and a network cannot tell a training task from its
+/// colours alone, it has to read the demonstration (Yin et al. 2020's memorization problem).
+pub fn recolored(task: &Task, t: usize, c: usize, seed: u64) -> Task {
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed_c0102 ^ ((t as u64) << 20) ^ c as u64);
+    let fresh = Task::sample(&mut rng, domain::Split::Train);
+    let mut others = (0..TARGETS).filter(|&j| j != fresh.goal).map(|j| fresh.colors[j]);
+    let colors = std::array::from_fn(|j| {
+        if j == task.goal {
+            fresh.target_color()
+        } else {
+            others.next().expect("two distractors")
+        }
+    });
+    Task {
+        colors,
+        goal: task.goal,
+    }
 }
 
 impl Rendering {
@@ -98,12 +123,13 @@ pub fn render(cam: &mut ReachCamera, task: &Task, traj: &Trajectory) -> Result<V
 
 impl Frames {
     /// Renders `data` (both cores, one camera each); copy `c > 0` of demonstration `i` is turned by
-    /// an angle and mirrored as drawn from `seed`, `c` and `i`.
+    /// an angle and mirrored as drawn from `seed`, `c` and `i`, and with `recolor` drawn in the
+    /// colours of another training task ([`recolored`]).
     pub fn render(
         data: &Dataset,
         width: usize,
         height: usize,
-        copies: usize,
+        (copies, recolor): (usize, bool),
         seed: u64,
         progress: impl Fn() + Sync,
     ) -> Result<Self, RenderError> {
@@ -111,7 +137,7 @@ impl Frames {
         let demos = (0..data.demos.len())
             .into_par_iter()
             .map(|i| {
-                let task = &data.tasks[i / k];
+                let own = &data.tasks[i / k];
                 let r = (0..copies.max(1))
                     .map(|c| {
                         let (angle, mirror) = if c == 0 {
@@ -120,9 +146,19 @@ impl Frames {
                             let mut rng = StdRng::seed_from_u64(seed ^ ((i as u64) << 16) ^ c as u64);
                             (rng.random_range(-PI..PI), rng.random_bool(0.5))
                         };
+                        let task = if recolor && c > 0 {
+                            recolored(own, i / k, c, seed)
+                        } else {
+                            *own
+                        };
                         let traj = data.demos[i].transformed(angle, mirror);
-                        let pixels = with_camera(width, height, |cam| render(cam, task, &traj))?;
-                        Ok(Rendering { angle, mirror, pixels })
+                        let pixels = with_camera(width, height, |cam| render(cam, &task, &traj))?;
+                        Ok(Rendering {
+                            angle,
+                            mirror,
+                            task,
+                            pixels,
+                        })
                     })
                     .collect::<Result<Vec<_>, RenderError>>();
                 progress();

@@ -24,6 +24,7 @@ const TINY_VISION: VisionConfig = VisionConfig {
     stride: 2,
     last_stride: None,
     renderings: 1,
+    recolor: false,
     pretrain: 0,
     freeze: false,
 };
@@ -461,11 +462,12 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
         width: TINY_VISION.width,
         height: TINY_VISION.height,
         demos: (0..data.demos.len())
-            .map(|_| {
+            .map(|i| {
                 (0..2)
                     .map(|c| Rendering {
                         angle: if c == 0 { 0.0 } else { rng.random_range(-3.0..3.0) },
                         mirror: c == 1,
+                        task: data.tasks[i / data.recipe.demos_per_task],
                         pixels: (0..envs::reach::T * frame).map(|_| rng.random()).collect(),
                     })
                     .collect()
@@ -535,4 +537,43 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
         "the body learns"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn recoloured_renderings_show_one_task_in_new_colours() {
+    use imitate::domain::Task;
+    use imitate::vision::{recolored, Frames};
+    let held_out: Vec<usize> = Task::list(Split::Test, 9, 500).iter().map(Task::target_color).collect();
+    let task = Task::list(Split::Train, 1, 1)[0];
+    let mut targets = std::collections::BTreeSet::new();
+    for c in 1..40 {
+        let r = recolored(&task, 0, c, 7);
+        assert_eq!(
+            r,
+            recolored(&task, 0, c, 7),
+            "drawn from the task, the copy and the seed"
+        );
+        assert_eq!(r.goal, task.goal, "the same target is the goal");
+        assert!(!held_out.contains(&r.target_color()), "{r:?}: a held-out target colour");
+        assert!(r.colors[0] != r.colors[1] && r.colors[1] != r.colors[2] && r.colors[0] != r.colors[2]);
+        targets.insert(r.target_color());
+    }
+    assert!(targets.len() > 10, "the target's colour varies: {targets:?}");
+    // Rendered: copy 0 in the task's own colours, copy c of every demonstration of a task in the
+    // same new colours, and the pixels show them.
+    let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
+    let k = data.recipe.demos_per_task;
+    let (w, h) = (80, 64);
+    let plain = Frames::render(&data, w, h, (3, false), 5, || {}).unwrap();
+    let colored = Frames::render(&data, w, h, (3, true), 5, || {}).unwrap();
+    for (i, (p, q)) in plain.demos.iter().zip(&colored.demos).enumerate() {
+        assert_eq!(q[0].task, data.tasks[i / k]);
+        assert!(q[0].pixels == p[0].pixels, "copy 0 as demonstrated");
+        for c in 1..3 {
+            assert_eq!(q[c].task, colored.demos[i / k * k][c].task, "one task's copy {c}");
+            assert_eq!((q[c].angle, q[c].mirror), (p[c].angle, p[c].mirror), "the same turn");
+            assert_ne!(q[c].task.colors, data.tasks[i / k].colors);
+            assert!(q[c].pixels != p[c].pixels, "drawn in the new colours");
+        }
+    }
 }
