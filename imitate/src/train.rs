@@ -301,6 +301,7 @@ pub fn train(
         state
     };
     let frozen = network.vision().is_some_and(|v| v.freeze);
+    let recolor = network.vision().is_some_and(|v| v.recolor);
     let table = match frames {
         Some(f) if frozen && state.iteration < train.iterations => {
             tabulate(&network, &state.policy.params, f, data.demos.len(), &progress)
@@ -326,7 +327,6 @@ pub fn train(
         let policy = &state.policy;
         // With `recolor`, a task's two demonstrations are drawn from the same rendering copy `r`
         // (the same colours); otherwise each draws its own.
-        let recolor = network.vision().is_some_and(|v| v.recolor);
         let demo = |i: usize, r: Option<usize>, rng: &mut StdRng| match frames {
             _ if !train.augment && !frozen => plain[i].clone(),
             None => {
