@@ -92,6 +92,11 @@ pub struct RuleConfig {
     /// weight; 0: every weight (the thesis).
     #[serde(default, skip_serializing_if = "is_default")]
     pub context: usize,
+    /// GBAC: score the adapted model on predictions rolled this many steps through each window's
+    /// future with the recorded actions (a multi-step loss: errors compound as they do in a
+    /// plan), averaged over the steps; 0 or 1: one-step predictions (the thesis).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub loss_steps: usize,
 }
 
 /// Whether a field holds its default (0 for numbers): such fields are left out of written
@@ -206,11 +211,12 @@ impl Config {
     }
 
     /// The config without what GBAC alone uses — its test-time step and its training's
-    /// `rule.prior_weight` and `rule.context`: what the rollouts of every other rule depend on.
+    /// `rule.prior_weight`, `rule.context` and `rule.loss_steps`: what the rollouts of every other rule depend on.
     pub fn without_gbac_settings(&self) -> Config {
         let mut c = self.without_test_adaptation();
         c.rule.prior_weight = 0.0;
         c.rule.context = 0;
+        c.rule.loss_steps = 0;
         c
     }
 
@@ -384,6 +390,7 @@ impl Config {
         if config.rule.kind != RuleKind::Gbac {
             config.rule.prior_weight = 0.0;
             config.rule.context = 0;
+            config.rule.loss_steps = 0;
         }
         config.base = Some(base.clone());
         config.validate(&format!("{source_name}{place}"))?;
@@ -481,6 +488,12 @@ impl Config {
             return bad(&format!(
                 "rule.prior_weight = {}: it must be a number of at least 0",
                 self.rule.prior_weight
+            ));
+        }
+        if self.rule.kind == RuleKind::Gbac && self.rule.loss_steps > self.train.k {
+            return bad(&format!(
+                "rule.loss_steps = {}: a window's future holds train.k = {} transitions",
+                self.rule.loss_steps, self.train.k
             ));
         }
         if self.rule.context > 0 && self.rule.learn_step_sizes {

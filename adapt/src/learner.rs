@@ -158,6 +158,56 @@ impl Learner {
         }
     }
 
+    /// GBAC's post-update loss on a window's future rows (consecutive transitions): the one-step
+    /// loss, or with `rule.loss_steps = h ≥ 2` the mean over i < h of the squared error of the
+    /// state predicted i + 1 steps ahead from every start that has h future rows, each step fed
+    /// the model's own predicted state and the recorded action. Errors are kept in Δ-normalized
+    /// units, e = (ŝ − s)/σ_Δ, so that e₁ is the one-step loss's residual and e_{i+1} = e_i +
+    /// (predicted − true normalized Δ); the next input is the true one moved by e_i σ_Δ/σ_s.
+    pub fn future_loss(&self, params: &[Var<f32>], (x, y): &Xy) -> Var<f32> {
+        let rows = x.shape().0;
+        let h = self.rule.loss_steps.min(rows);
+        if h <= 1 {
+            return self.loss(params, &(x.clone(), y.clone()));
+        }
+        let Net::Mlp(mlp) = &self.net else {
+            panic!("future_loss is the MLP's")
+        };
+        let (o, a) = (self.arch.obs, self.arch.act);
+        let n = &self.norms;
+        // e ↦ its shift of the normalized state input (blind inputs stay 0, actions are recorded).
+        let shift = Var::constant(Tensor::from_fn((o, o + a), |r, c| {
+            if r == c && !self.arch.blind.contains(&c) {
+                (n.delta.std[c] / n.obs.std[c]) as f32
+            } else {
+                0.0
+            }
+        }));
+        let starts = rows - h + 1;
+        let mut error: Option<Var<f32>> = None;
+        let mut total: Option<Var<f32>> = None;
+        for i in 0..h {
+            let xi = x.slice(Axis::Rows, i, i + starts);
+            let yi = y.slice(Axis::Rows, i, i + starts);
+            let input = match &error {
+                Some(e) => xi.add(&e.matmul(&shift)),
+                None => xi,
+            };
+            let step = mlp.forward(params, &input).sub(&yi);
+            let e = match error {
+                Some(e) => e.add(&step),
+                None => step,
+            };
+            let l = e.square().mean();
+            total = Some(match total {
+                Some(t) => t.add(&l),
+                None => l,
+            });
+            error = Some(e);
+        }
+        total.expect("h ≥ 2").mul_scalar(1.0 / h as f32)
+    }
+
     /// One round of fitting on the aggregate (Algorithm 6's inner loop), with statistics over
     /// all of it. With validation paths and `train.patience > 0`, stops once the validation loss
     /// has not improved for that many epochs and keeps the parameters of its best epoch.
@@ -232,6 +282,7 @@ impl Learner {
                             self.rule.alpha,
                             self.rule.order,
                             |p, xy| self.loss(p, xy),
+                            |p, xy| self.future_loss(p, xy),
                         );
                         self.add_prior_gradient(&mut g, &windows);
                         self.step(&mut g);
@@ -283,7 +334,7 @@ impl Learner {
                         .par_iter()
                         .map(|(past, future)| {
                             let phi = self.adapt(&self.rule, past);
-                            self.loss(&phi.vars, &self.xy(future)).item()
+                            self.future_loss(&phi.vars, &self.xy(future)).item()
                         })
                         .collect()
                 };
@@ -325,7 +376,7 @@ impl Learner {
             .par_iter()
             .map(|w| {
                 let phi = self.inner_psi(psi, &w.past, self.rule.order == Order::Second);
-                let l = self.loss(&phi, &w.future);
+                let l = self.future_loss(&phi, &w.future);
                 let wrt: Vec<Var<f32>> = self.params.vars.iter().chain(&psi.vars).cloned().collect();
                 let g = dynamics::grad(&l, &wrt, false)
                     .into_iter()
@@ -643,6 +694,7 @@ mod tests {
             learn_step_sizes: false,
             prior_weight: 0.0,
             context: 0,
+            loss_steps: 0,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let learner = Learner::new(arch, rule, 1e-3, &mut rng);
@@ -697,6 +749,7 @@ mod tests {
             learn_step_sizes: false,
             prior_weight,
             context,
+            loss_steps: 0,
         }
     }
 
@@ -783,5 +836,55 @@ mod tests {
             post < 0.7 * pre,
             "held-out future loss: {post} after the context step, {pre} before"
         );
+    }
+
+    #[test]
+    fn the_multi_step_loss_is_the_planners_own_rollout_error() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let data = tasks_dataset(2, 30, &mut rng);
+        // A blind input: its predicted state evolves but never feeds the next step.
+        let arch = Architecture {
+            blind: vec![2],
+            ..small(16, false)
+        };
+        let mut learner = Learner::new(arch, gbac(0.1, 0.0, 0), 1e-3, &mut rng);
+        learner.norms = data.norms();
+        let future = data.slice(1, 7, 6);
+        let xy = learner.xy(&future);
+        let Planning::Mlp(model) = learner.planning(&learner.params, Precision::F32) else {
+            unreachable!("an MLP")
+        };
+        let mut ws = model.workspace(1);
+        let sd = &learner.norms.delta.std;
+        for h in [1, 2, 4, 6] {
+            learner.rule.loss_steps = h;
+            let graph = learner.future_loss(&learner.params.vars, &xy).item() as f64;
+            // Each start's h-step rollout through the planner's model with the recorded actions.
+            let starts = 6 - h + 1;
+            let mut reference = 0.0;
+            for j in 0..starts {
+                let mut s: Vec<f32> = future.s[j * 3..j * 3 + 3].iter().map(|&v| v as f32).collect();
+                for i in 0..h {
+                    let a: Vec<f32> = future.a[(j + i) * 2..(j + i) * 2 + 2]
+                        .iter()
+                        .map(|&v| v as f32)
+                        .collect();
+                    let mut next = vec![0.0; 3];
+                    model.predict(&mut ws, &s, &a, &mut next);
+                    for c in 0..3 {
+                        let e = (next[c] as f64 - future.next[(j + i) * 3 + c]) / sd[c];
+                        reference += e * e / (3 * starts * h) as f64;
+                    }
+                    s = next;
+                }
+            }
+            assert!(
+                (graph - reference).abs() < 1e-4 * reference.max(1e-3),
+                "{h}-step loss: graph {graph}, planner rollouts {reference}"
+            );
+            if h == 1 {
+                assert_eq!(graph as f32, learner.loss(&learner.params.vars, &xy).item());
+            }
+        }
     }
 }

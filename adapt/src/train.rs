@@ -224,17 +224,7 @@ pub fn train(
             data.push(path);
         }
         progress(it, Phase::Fitting);
-        let every = t.validation_every;
-        let is_validation = |i: usize| every > 0 && i % every == every - 1;
-        // Without validation paths the aggregate is fitted as it is (no copy of it).
-        let (fitted, validation) = if every > 0 {
-            (
-                std::borrow::Cow::Owned(data.subset(|i| !is_validation(i))),
-                Some(data.subset(is_validation)),
-            )
-        } else {
-            (std::borrow::Cow::Borrowed(&data), None)
-        };
+        let (fitted, validation) = split_validation(&data, t.validation_every);
         let fit = learner.fit(&fitted, validation.as_ref(), cfg, &mut rng);
         let (pre_error, post_error) = match &validation {
             Some(val) => validation_errors(&learner, val, cfg),
@@ -268,10 +258,31 @@ pub fn train(
     Ok(learner)
 }
 
+/// The paths fitted and the validation paths (every `every`-th rollout; none when 0, and then
+/// the aggregate is fitted as it is, without a copy).
+pub fn split_validation(data: &Dataset, every: usize) -> (std::borrow::Cow<'_, Dataset>, Option<Dataset>) {
+    let is_validation = |i: usize| every > 0 && i % every == every - 1;
+    if every == 0 {
+        return (std::borrow::Cow::Borrowed(data), None);
+    }
+    (
+        std::borrow::Cow::Owned(data.subset(|i| !is_validation(i))),
+        Some(data.subset(is_validation)),
+    )
+}
+
+/// The aggregate a run in `dir` has collected so far (its `data.safetensors`, as many paths as
+/// its checkpoint's finished iterations hold).
+pub fn collected(dir: &Path) -> Result<Dataset, TrainError> {
+    let (learner, ck) = Learner::load(&dir.join(CHECKPOINT), None)?;
+    let paths: usize = ck.meta("paths")?;
+    Ok(load_data(&dir.join(DATA), learner.arch.obs, learner.arch.act, paths)?)
+}
+
 /// Median K-step errors of θ* and of the adapted model over starts spread through the
 /// validation paths: each start t adapts on transitions t − M … t − 1 (GBAC, MB+DE: a gradient
 /// step; RBAC: the hidden state run over them) and rolls K steps from s_t with the recorded actions.
-fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Option<f64>, Option<f64>) {
+pub fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Option<f64>, Option<f64>) {
     use rayon::prelude::*;
     let (m, k) = (cfg.train.m, cfg.eval.error_horizon);
     let (o, a) = (val.obs_dim, val.act_dim);

@@ -151,6 +151,16 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
         e.contains("q.toml") && e.contains("rule.context = 8") && e.contains("rule.learn_step_sizes"),
         "{e}"
     );
+    let rule = doc["rule"].as_table_mut().unwrap();
+    rule.remove("context");
+    rule.insert("loss_steps".into(), 100.into());
+    let e = Config::from_toml(&toml::to_string(&doc).unwrap(), "q.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("q.toml") && e.contains("rule.loss_steps = 100") && e.contains("train.k"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -76,11 +76,13 @@ pub fn meta_gradient<T: Float>(
     order: Order,
     loss: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
 ) -> (Vec<Tensor<T>>, T) {
-    meta_gradient_from(theta, 0, windows, steps, alpha, order, loss)
+    meta_gradient_from(theta, 0, windows, steps, alpha, order, &loss, &loss)
 }
 
-/// [`meta_gradient`] with inner steps that change only `theta[first..]` ([`adapt_from`]); the
-/// meta-gradient is still with respect to all of θ.
+/// [`meta_gradient`] with inner steps that change only `theta[first..]` ([`adapt_from`]), and
+/// with its own loss on `future` (`outer`, e.g. a multi-step loss) beside the inner steps'
+/// `inner` on `past`; the meta-gradient is still with respect to all of θ.
+#[allow(clippy::too_many_arguments)]
 pub fn meta_gradient_from<T: Float>(
     theta: &Params<T>,
     first: usize,
@@ -88,14 +90,15 @@ pub fn meta_gradient_from<T: Float>(
     steps: usize,
     alpha: T,
     order: Order,
-    loss: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
+    inner: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
+    outer: impl Fn(&[Var<T>], &(Var<T>, Var<T>)) -> Var<T> + Sync,
 ) -> (Vec<Tensor<T>>, T) {
     use rayon::prelude::*;
     let per_task: Vec<(Vec<Tensor<T>>, T)> = windows
         .par_iter()
         .map(|w| {
-            let phi = adapt_from(&theta.vars, first, steps, alpha, order, |p| loss(p, &w.past));
-            let l = loss(&phi, &w.future);
+            let phi = adapt_from(&theta.vars, first, steps, alpha, order, |p| inner(p, &w.past));
+            let l = outer(&phi, &w.future);
             let g = grad(&l, &theta.vars, false)
                 .into_iter()
                 .map(|g| g.value().clone())
