@@ -164,11 +164,12 @@ impl Learner {
     /// the model's own predicted state and the recorded action. Errors are kept in Δ-normalized
     /// units, e = (ŝ − s)/σ_Δ, so that e₁ is the one-step loss's residual and e_{i+1} = e_i +
     /// (predicted − true normalized Δ); the next input is the true one moved by e_i σ_Δ/σ_s.
-    pub fn future_loss(&self, params: &[Var<f32>], (x, y): &Xy) -> Var<f32> {
+    pub fn future_loss(&self, params: &[Var<f32>], xy: &Xy) -> Var<f32> {
+        let (x, y) = xy;
         let rows = x.shape().0;
         let h = self.rule.loss_steps.min(rows);
         if h <= 1 {
-            return self.loss(params, &(x.clone(), y.clone()));
+            return self.loss(params, xy);
         }
         let Net::Mlp(mlp) = &self.net else {
             panic!("future_loss is the MLP's")

@@ -261,10 +261,10 @@ pub fn train(
 /// The paths fitted and the validation paths (every `every`-th rollout; none when 0, and then
 /// the aggregate is fitted as it is, without a copy).
 pub fn split_validation(data: &Dataset, every: usize) -> (std::borrow::Cow<'_, Dataset>, Option<Dataset>) {
-    let is_validation = |i: usize| every > 0 && i % every == every - 1;
     if every == 0 {
         return (std::borrow::Cow::Borrowed(data), None);
     }
+    let is_validation = |i: usize| i % every == every - 1;
     (
         std::borrow::Cow::Owned(data.subset(|i| !is_validation(i))),
         Some(data.subset(is_validation)),
@@ -274,9 +274,9 @@ pub fn split_validation(data: &Dataset, every: usize) -> (std::borrow::Cow<'_, D
 /// The aggregate a run in `dir` has collected so far (its `data.safetensors`, as many paths as
 /// its checkpoint's finished iterations hold).
 pub fn collected(dir: &Path) -> Result<Dataset, TrainError> {
-    let (learner, ck) = Learner::load(&dir.join(CHECKPOINT), None)?;
-    let paths: usize = ck.meta("paths")?;
-    Ok(load_data(&dir.join(DATA), learner.arch.obs, learner.arch.act, paths)?)
+    let ck = Checkpoint::<f32>::load(dir.join(CHECKPOINT))?;
+    let (arch, paths): (Architecture, usize) = (ck.meta("architecture")?, ck.meta("paths")?);
+    Ok(load_data(&dir.join(DATA), arch.obs, arch.act, paths)?)
 }
 
 /// Median K-step errors of θ* and of the adapted model over starts spread through the
