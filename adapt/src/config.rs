@@ -145,6 +145,10 @@ pub struct TrainConfig {
     /// the best epoch's parameters (0: always run `epochs`).
     #[serde(default)]
     pub patience: usize,
+    /// Draw the newest path this many times as often as the oldest when fitting, geometrically
+    /// in between: recent iterations' on-policy data weigh more (0 or 1: uniform, the thesis).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub recent_weight: f64,
     /// Train on this task instead of the env's training distribution (the MB oracle).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task: Option<TrainTask>,
@@ -433,6 +437,12 @@ impl Config {
                 "train.m + train.k = {}: it must be below train.steps ({})",
                 t.m + t.k,
                 t.steps
+            ));
+        }
+        if !(t.recent_weight.is_finite() && t.recent_weight >= 0.0) {
+            return bad(&format!(
+                "train.recent_weight = {}: it must be a number of at least 0",
+                t.recent_weight
             ));
         }
         if t.patience > 0 && t.validation_every < 2 {

@@ -47,6 +47,23 @@ impl Batch {
     }
 }
 
+/// An index drawn with probability proportional to its weight (the weights non-negative, their
+/// sum positive).
+fn draw(weights: impl Iterator<Item = f64> + Clone, rng: &mut impl Rng) -> usize {
+    let mut u = rng.random::<f64>() * weights.clone().sum::<f64>();
+    let mut last = 0;
+    for (i, w) in weights.enumerate() {
+        if w > 0.0 {
+            last = i;
+            if u < w {
+                return i;
+            }
+            u -= w;
+        }
+    }
+    last
+}
+
 /// Normalization of model inputs and targets: observations, actions and state deltas.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Norms {
@@ -89,30 +106,56 @@ impl Dataset {
         self.paths[p].transitions(start, n, self.obs_dim, self.act_dim)
     }
 
-    /// A window of `m` past and `k` future transitions from a uniformly drawn path and start.
-    pub fn window(&self, m: usize, k: usize, rng: &mut impl Rng) -> Option<(Batch, Batch)> {
+    /// Per-path draw weights for `train.recent_weight` = `w`: the newest path is drawn `w` times
+    /// as often as the oldest, geometrically in between (paths are stored in collection order),
+    /// so that the fit leans toward the data of the newest, most on-policy iterations. `None`
+    /// (uniform draws, the thesis) for `w` ≤ 1.
+    pub fn recency(&self, w: f64) -> Option<Vec<f64>> {
+        if w <= 1.0 || self.paths.len() < 2 {
+            return None;
+        }
+        let last = (self.paths.len() - 1) as f64;
+        Some((0..self.paths.len()).map(|p| w.powf(p as f64 / last)).collect())
+    }
+
+    /// A window of `m` past and `k` future transitions from a drawn path (uniformly, or by
+    /// `weights` from [`Dataset::recency`]) and a uniform start.
+    pub fn window(&self, m: usize, k: usize, weights: Option<&[f64]>, rng: &mut impl Rng) -> Option<(Batch, Batch)> {
         let long: Vec<usize> = (0..self.paths.len())
             .filter(|&p| self.paths[p].len(self.act_dim) >= m + k)
             .collect();
         if long.is_empty() {
             return None;
         }
-        let p = long[rng.random_range(0..long.len())];
+        let p = match weights {
+            None => long[rng.random_range(0..long.len())],
+            Some(w) => long[draw(long.iter().map(|&p| w[p]), rng)],
+        };
         let start = rng.random_range(0..=self.paths[p].len(self.act_dim) - m - k);
         Some((self.slice(p, start, m), self.slice(p, start + m, k)))
     }
 
-    /// `n` transitions drawn uniformly from the aggregate.
-    pub fn sample(&self, n: usize, rng: &mut impl Rng) -> Batch {
+    /// `n` transitions drawn from the aggregate: uniformly, or each path's by its `weights`.
+    pub fn sample(&self, n: usize, weights: Option<&[f64]>, rng: &mut impl Rng) -> Batch {
         let total = self.transitions();
         let mut b = Batch::default();
         for _ in 0..n {
-            let mut i = rng.random_range(0..total);
-            let mut p = 0;
-            while i >= self.paths[p].len(self.act_dim) {
-                i -= self.paths[p].len(self.act_dim);
-                p += 1;
-            }
+            let (p, i) = match weights {
+                None => {
+                    let mut i = rng.random_range(0..total);
+                    let mut p = 0;
+                    while i >= self.paths[p].len(self.act_dim) {
+                        i -= self.paths[p].len(self.act_dim);
+                        p += 1;
+                    }
+                    (p, i)
+                }
+                Some(w) => {
+                    let len = |p: usize| self.paths[p].len(self.act_dim);
+                    let p = draw((0..self.paths.len()).map(|p| w[p] * len(p) as f64), rng);
+                    (p, rng.random_range(0..len(p)))
+                }
+            };
             b.append(self.slice(p, i, 1));
         }
         b
@@ -147,5 +190,66 @@ impl Dataset {
             b.append(self.slice(p, 0, self.paths[p].len(self.act_dim)));
         }
         b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Three paths of 10, 20 and 10 transitions whose observations are their index.
+    fn three_paths() -> Dataset {
+        let mut data = Dataset::new(1, 1);
+        for (p, len) in [10, 20, 10].into_iter().enumerate() {
+            data.push(Path {
+                obs: vec![p as f64; len + 1],
+                act: vec![0.0; len],
+            });
+        }
+        data
+    }
+
+    /// The share of each path among drawn rows (a row's observation names its path).
+    fn shares(rows: &[f64]) -> Vec<f64> {
+        (0..3)
+            .map(|p| rows.iter().filter(|&&x| x == p as f64).count() as f64 / rows.len() as f64)
+            .collect()
+    }
+
+    fn close(got: &[f64], want: &[f64]) -> bool {
+        got.iter().zip(want).all(|(g, w)| (g - w).abs() < 0.02)
+    }
+
+    #[test]
+    fn recent_weight_draws_newer_paths_more_often_geometrically() {
+        let data = three_paths();
+        assert!(data.recency(1.0).is_none() && data.recency(0.0).is_none());
+        let w = data.recency(4.0).unwrap();
+        assert_eq!(w, vec![1.0, 2.0, 4.0]);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+        let n = 20_000;
+        // Windows: a path by its weight alone (1 : 2 : 4); rows: by weight times length (10 : 40 : 40).
+        let windows: Vec<f64> = (0..n)
+            .map(|_| data.window(2, 2, Some(&w), &mut rng).unwrap().0.s[0])
+            .collect();
+        assert!(
+            close(&shares(&windows), &[1.0 / 7.0, 2.0 / 7.0, 4.0 / 7.0]),
+            "{:?}",
+            shares(&windows)
+        );
+        let rows = data.sample(n, Some(&w), &mut rng).s;
+        assert!(
+            close(&shares(&rows), &[1.0 / 9.0, 4.0 / 9.0, 4.0 / 9.0]),
+            "{:?}",
+            shares(&rows)
+        );
+        // Uniform: windows by path, rows by length.
+        let windows: Vec<f64> = (0..n)
+            .map(|_| data.window(2, 2, None, &mut rng).unwrap().0.s[0])
+            .collect();
+        assert!(close(&shares(&windows), &[1.0 / 3.0; 3]), "{:?}", shares(&windows));
+        let rows = data.sample(n, None, &mut rng).s;
+        assert!(close(&shares(&rows), &[0.25, 0.5, 0.25]), "{:?}", shares(&rows));
     }
 }

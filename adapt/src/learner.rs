@@ -255,12 +255,13 @@ impl Learner {
     /// One pass over the aggregate; the mean training loss (post-update loss for GBAC).
     fn epoch(&mut self, data: &Dataset, cfg: &Config, rng: &mut impl Rng) -> f32 {
         let t = &cfg.train;
+        let weights = data.recency(t.recent_weight);
         let (mut sum, mut n) = (0.0, 0);
         match self.rule.kind {
             RuleKind::Gbac => {
                 for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
                     let windows: Vec<Window<f32>> = (0..t.meta_batch)
-                        .filter_map(|_| data.window(t.m, t.k, rng))
+                        .filter_map(|_| data.window(t.m, t.k, weights.as_deref(), rng))
                         .map(|(past, future)| Window {
                             past: self.xy(&past),
                             future: self.xy(&future),
@@ -295,7 +296,9 @@ impl Learner {
             }
             RuleKind::Rbac => {
                 for _ in 0..(data.transitions() / (t.meta_batch * (t.m + t.k))).max(1) {
-                    let windows: Vec<_> = (0..t.meta_batch).filter_map(|_| data.window(t.m, t.k, rng)).collect();
+                    let windows: Vec<_> = (0..t.meta_batch)
+                        .filter_map(|_| data.window(t.m, t.k, weights.as_deref(), rng))
+                        .collect();
                     let (mut g, l) = self.sequence_gradient(&windows);
                     self.step(&mut g);
                     sum += l;
@@ -304,7 +307,7 @@ impl Learner {
             }
             RuleKind::Mb | RuleKind::De => {
                 for _ in 0..(data.transitions() / t.batch).max(1) {
-                    let xy = self.xy(&data.sample(t.batch, rng));
+                    let xy = self.xy(&data.sample(t.batch, weights.as_deref(), rng));
                     sum += self.descend(&self.loss(&self.params.vars, &xy));
                     n += 1;
                 }
@@ -322,12 +325,12 @@ impl Learner {
         let mut rng = rand::rngs::StdRng::seed_from_u64(0x7a11d);
         match self.rule.kind {
             RuleKind::Mb | RuleKind::De => {
-                let xy = self.xy(&val.sample(VALIDATION_ROWS, &mut rng));
+                let xy = self.xy(&val.sample(VALIDATION_ROWS, None, &mut rng));
                 self.loss(&self.params.vars, &xy).item()
             }
             RuleKind::Gbac => {
                 let windows: Vec<(Batch, Batch)> = (0..VALIDATION_ROWS / (t.m + t.k))
-                    .filter_map(|_| val.window(t.m, t.k, &mut rng))
+                    .filter_map(|_| val.window(t.m, t.k, None, &mut rng))
                     .collect();
                 let losses: Vec<f32> = {
                     use rayon::prelude::*;
@@ -343,7 +346,7 @@ impl Learner {
             }
             RuleKind::Rbac => {
                 let windows: Vec<_> = (0..VALIDATION_ROWS / (t.m + t.k))
-                    .filter_map(|_| val.window(t.m, t.k, &mut rng))
+                    .filter_map(|_| val.window(t.m, t.k, None, &mut rng))
                     .collect();
                 if windows.is_empty() {
                     return f32::NAN;
@@ -774,7 +777,7 @@ mod tests {
             let mut rng = rand::rngs::StdRng::seed_from_u64(9);
             let mut learner = Learner::new(arch, rule, 3e-3, &mut rng);
             learner.fit(&data, None, &cfg, &mut rng);
-            let rows = held_out.sample(400, &mut rand::rngs::StdRng::seed_from_u64(1));
+            let rows = held_out.sample(400, None, &mut rand::rngs::StdRng::seed_from_u64(1));
             learner.loss(&learner.params.vars, &learner.xy(&rows)).item()
         };
         // A large inner step, so that the post-update loss alone leaves θ itself inaccurate.
@@ -802,7 +805,7 @@ mod tests {
         let (mut pre, mut post) = (0.0, 0.0);
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         for _ in 0..50 {
-            let (past, future) = held_out.window(4, 4, &mut rng).unwrap();
+            let (past, future) = held_out.window(4, 4, None, &mut rng).unwrap();
             let phi = learner.adapt(&rule, &past);
             let last = phi.len() - 1;
             for (i, (a, b)) in phi.vars.iter().zip(&learner.params.vars).enumerate() {

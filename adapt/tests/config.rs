@@ -134,6 +134,11 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
             "rule.prior_weight = -1: it must be a number of at least 0",
         ),
         ("train.k", "1000", "train.m + train.k"),
+        (
+            "train.recent_weight",
+            "-2.0",
+            "train.recent_weight = -2: it must be a number of at least 0",
+        ),
     ] {
         let e = with(key, value).unwrap_or_else(|| panic!("{key} = {value} was accepted"));
         assert!(e.contains("q.toml") && e.contains(expected), "{key} = {value}: {e}");
