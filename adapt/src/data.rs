@@ -138,21 +138,23 @@ impl Dataset {
     /// `n` transitions drawn from the aggregate: uniformly, or each path's by its `weights`.
     pub fn sample(&self, n: usize, weights: Option<&[f64]>, rng: &mut impl Rng) -> Batch {
         let total = self.transitions();
+        let len = |p: usize| self.paths[p].len(self.act_dim);
+        // A path's share of the rows: its weight times its length, once per call.
+        let by_rows: Option<Vec<f64>> = weights.map(|w| (0..self.paths.len()).map(|p| w[p] * len(p) as f64).collect());
         let mut b = Batch::default();
         for _ in 0..n {
-            let (p, i) = match weights {
+            let (p, i) = match &by_rows {
                 None => {
                     let mut i = rng.random_range(0..total);
                     let mut p = 0;
-                    while i >= self.paths[p].len(self.act_dim) {
-                        i -= self.paths[p].len(self.act_dim);
+                    while i >= len(p) {
+                        i -= len(p);
                         p += 1;
                     }
                     (p, i)
                 }
-                Some(w) => {
-                    let len = |p: usize| self.paths[p].len(self.act_dim);
-                    let p = draw((0..self.paths.len()).map(|p| w[p] * len(p) as f64), rng);
+                Some(r) => {
+                    let p = draw(r.iter().copied(), rng);
                     (p, rng.random_range(0..len(p)))
                 }
             };

@@ -144,14 +144,18 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
         assert!(e.contains("q.toml") && e.contains(expected), "{key} = {value}: {e}");
     }
     assert!(with("train.m", "8").is_none(), "a value in range is accepted");
+    // Values refused for what another key holds.
+    let refused = |doc: &toml::Table| {
+        Config::from_toml(&toml::to_string(doc).unwrap(), "q.toml")
+            .unwrap_err()
+            .to_string()
+    };
     let mut doc: toml::Table = toml::from_str(quick).unwrap();
     let rule = doc["rule"].as_table_mut().unwrap();
     rule.insert("kind".into(), "gbac".into());
     rule.insert("context".into(), 8.into());
     rule.insert("learn_step_sizes".into(), true.into());
-    let e = Config::from_toml(&toml::to_string(&doc).unwrap(), "q.toml")
-        .unwrap_err()
-        .to_string();
+    let e = refused(&doc);
     assert!(
         e.contains("q.toml") && e.contains("rule.context = 8") && e.contains("rule.learn_step_sizes"),
         "{e}"
@@ -159,9 +163,7 @@ fn values_outside_their_range_are_refused_with_name_value_and_range() {
     let rule = doc["rule"].as_table_mut().unwrap();
     rule.remove("context");
     rule.insert("loss_steps".into(), 100.into());
-    let e = Config::from_toml(&toml::to_string(&doc).unwrap(), "q.toml")
-        .unwrap_err()
-        .to_string();
+    let e = refused(&doc);
     assert!(
         e.contains("q.toml") && e.contains("rule.loss_steps = 100") && e.contains("train.k"),
         "{e}"
