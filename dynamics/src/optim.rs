@@ -93,6 +93,13 @@ impl<T: Float> Sgd<T> {
     }
 }
 
+/// The step size at `step` of `steps` when it falls along a half cosine from `lr` at the first
+/// step to `floor × lr` at the last (annealing: large early steps, small ones to settle).
+pub fn cosine_lr(lr: f64, floor: f64, step: usize, steps: usize) -> f64 {
+    let cosine = 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / steps.max(1) as f64).cos());
+    lr * (floor + (1.0 - floor) * cosine)
+}
+
 /// Clamps every gradient element into `[-limit, limit]`.
 pub fn clip_by_value<T: Float>(grads: &mut [Tensor<T>], limit: T) {
     for g in grads.iter_mut() {
@@ -115,4 +122,18 @@ pub fn clip_by_global_norm<T: Float>(grads: &mut [Tensor<T>], max_norm: T) -> T 
         }
     }
     norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cosine_lr;
+
+    #[test]
+    fn the_cosine_schedule_falls_from_lr_to_its_floor() {
+        let lr = |step| cosine_lr(2e-3, 0.05, step, 100);
+        assert_eq!(lr(0), 2e-3);
+        assert!((lr(100) - 1e-4).abs() < 1e-12, "{}", lr(100));
+        assert!((lr(50) - 2e-3 * 0.525).abs() < 1e-12, "{}", lr(50));
+        assert!((1..=100).all(|s| lr(s) < lr(s - 1)), "falls at every step");
+    }
 }

@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
 //! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR`,
-//! `AUGMENT` (0/1), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
+//! `AUGMENT` (0/1), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
 //! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3)
 //! and `VISION` (1: the vision preset's network, with
 //! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1, `LAYERS` convolutions of `FILTERS`, the last of stride `LAST_STRIDE`; frames rendered
@@ -95,6 +95,7 @@ fn main() {
         iterations,
         meta_batch: env("MB", 5.0) as usize,
         lr: env("LR", 0.001),
+        cosine: env("COSINE", 0.0) > 0.5,
         augment: env("AUGMENT", 1.0) > 0.5,
         ..TrainConfig::default()
     };

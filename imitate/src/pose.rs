@@ -9,13 +9,12 @@ use crate::demos::{Dataset, Recipe};
 use crate::domain;
 use crate::policy::{Network, VisionConfig};
 use crate::vision::{self, Frames};
-use dynamics::optim::Adam;
+use dynamics::optim::{cosine_lr, Adam};
 use dynamics::{grad, Axis, Checkpoint, CheckpointError, Params, Tensor, Var};
 use envs::reach::{OBS_DIM, TARGETS};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
-use std::f64::consts::PI;
 use std::path::Path;
 
 /// Frames per pretraining step (two halves, one per core).
@@ -166,8 +165,7 @@ pub fn pretrain(
     let mut adam = Adam::new(LR);
     let mut losses = Vec::with_capacity(steps);
     for step in 0..steps {
-        let cosine = 0.5 * (1.0 + (PI * step as f64 / steps as f64).cos()) as f32;
-        adam.lr = LR * (0.05 + 0.95 * cosine);
+        adam.lr = cosine_lr(LR as f64, 0.05, step, steps) as f32;
         let mut rng = StdRng::seed_from_u64(seed ^ (step as u64 + 1).wrapping_mul(0x2545_f491));
         let batch: Vec<Sample> = (0..BATCH).map(|_| sample(data, frames, &mut rng)).collect();
         let halves: Vec<(Vec<Tensor<f32>>, f32)> = batch

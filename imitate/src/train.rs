@@ -6,7 +6,7 @@ use crate::demos::{Dataset, Recipe, DOMAIN};
 use crate::policy::{Demo, Method, Network, PolicyConfig};
 use crate::pose;
 use crate::vision::{self, Frames};
-use dynamics::optim::{clip_by_value, Adam};
+use dynamics::optim::{clip_by_value, cosine_lr, Adam};
 use dynamics::{grad, Checkpoint, CheckpointError, Normalizer, Params, Tensor, Var};
 use envs::reach::{ACT_DIM, OBS_DIM, T};
 use rand::rngs::StdRng;
@@ -24,6 +24,11 @@ pub struct TrainConfig {
     pub meta_batch: usize,
     /// Adam's learning rate.
     pub lr: f64,
+    /// Anneal it: the step size falls along a half cosine from `lr` to a twentieth of it by the
+    /// last iteration (off: constant, the thesis). The schedule depends on `iterations`, so an
+    /// annealed run resumes only into a run of the same length.
+    #[serde(default)]
+    pub cosine: bool,
     /// The meta-gradient is clipped to ±this, element-wise (thesis: 20).
     pub meta_clip: f64,
     /// Iterations between checkpoints.
@@ -39,7 +44,7 @@ impl TrainConfig {
     /// the length of the run and how often it is saved must agree.
     fn same_run(&self, other: &Self) -> bool {
         let length = |t: &Self| Self {
-            iterations: 0,
+            iterations: if t.cosine { t.iterations } else { 0 },
             checkpoint_every: 0,
             ..t.clone()
         };
@@ -53,6 +58,7 @@ impl Default for TrainConfig {
             iterations: 2000,
             meta_batch: 5,
             lr: 1e-3,
+            cosine: false,
             meta_clip: 20.0,
             checkpoint_every: 250,
             augment: true,
@@ -399,6 +405,9 @@ pub fn train(
         let grads: Vec<Vec<Tensor<f32>>> = per_task.into_iter().map(|(g, _)| g).collect();
         let mut mean = dynamics::meta::mean_of(&grads);
         clip_by_value(&mut mean, train.meta_clip as f32);
+        if train.cosine {
+            state.adam.lr = cosine_lr(train.lr, 0.05, state.iteration, train.iterations) as f32;
+        }
         state.adam.step(&mut state.policy.params, &mean);
         state.losses.push(loss);
         state.iteration += 1;

@@ -8,7 +8,7 @@ use imitate::demos::{Dataset, Recipe};
 use imitate::domain::Split;
 use imitate::expert::ExpertConfig;
 use imitate::policy::{Context, Demo, Method, Network, PolicyConfig, VisionConfig, VISION_STATE};
-use imitate::train::{train, TrainConfig};
+use imitate::train::{train, Step, TrainConfig};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -344,6 +344,43 @@ fn training_resumes_to_the_same_parameters_and_adaptation_helps() {
         post < pre && better * 2 > data.tasks.len(),
         "pre {pre}, post {post}, better on {better}"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_annealed_run_resumes_exactly_and_only_into_a_run_of_its_length() {
+    let dir = std::env::temp_dir().join(format!("limber-mil-cosine-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = Dataset::generate(&small_recipe(4), |_| {}).unwrap();
+    let config = PolicyConfig {
+        hidden: vec![32, 32],
+        ..PolicyConfig::default()
+    };
+    let t = |iterations, cosine| TrainConfig {
+        iterations,
+        cosine,
+        lr: 3e-3,
+        checkpoint_every: 20,
+        ..TrainConfig::default()
+    };
+    let run = |t: &TrainConfig, path: &std::path::Path| train(Method::Mil, &config, t, &data, None, path, |_| {});
+    let whole = run(&t(60, true), &dir.join("whole.safetensors")).unwrap().0;
+    let constant = run(&t(60, false), &dir.join("constant.safetensors")).unwrap().0;
+    assert_ne!(whole.params.values(), constant.params.values(), "the schedule changes the steps");
+    // Killed after its checkpoint at iteration 40, resumed: the parameters of the whole run.
+    let part = dir.join("part.safetensors");
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train(Method::Mil, &config, &t(60, true), &data, None, &part, |step| {
+            if let Step::Meta { iteration: 41, .. } = step {
+                panic!("killed");
+            }
+        })
+    }));
+    assert!(killed.is_err());
+    assert_eq!(run(&t(60, true), &part).unwrap().0.params.values(), whole.params.values());
+    // Its schedule depends on its length: a longer run is refused, naming the file and what differs.
+    let e = run(&t(80, true), &part).unwrap_err().to_string();
+    assert!(e.contains("part.safetensors") && e.contains("training settings"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
