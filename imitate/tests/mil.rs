@@ -366,7 +366,11 @@ fn an_annealed_run_resumes_exactly_and_only_into_a_run_of_its_length() {
     let run = |t: &TrainConfig, path: &std::path::Path| train(Method::Mil, &config, t, &data, None, path, |_| {});
     let whole = run(&t(60, true), &dir.join("whole.safetensors")).unwrap().0;
     let constant = run(&t(60, false), &dir.join("constant.safetensors")).unwrap().0;
-    assert_ne!(whole.params.values(), constant.params.values(), "the schedule changes the steps");
+    assert_ne!(
+        whole.params.values(),
+        constant.params.values(),
+        "the schedule changes the steps"
+    );
     // Killed after its checkpoint at iteration 40, resumed: the parameters of the whole run.
     let part = dir.join("part.safetensors");
     let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -377,7 +381,10 @@ fn an_annealed_run_resumes_exactly_and_only_into_a_run_of_its_length() {
         })
     }));
     assert!(killed.is_err());
-    assert_eq!(run(&t(60, true), &part).unwrap().0.params.values(), whole.params.values());
+    assert_eq!(
+        run(&t(60, true), &part).unwrap().0.params.values(),
+        whole.params.values()
+    );
     // Its schedule depends on its length: a longer run is refused, naming the file and what differs.
     let e = run(&t(80, true), &part).unwrap_err().to_string();
     assert!(e.contains("part.safetensors") && e.contains("training settings"), "{e}");
