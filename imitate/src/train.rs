@@ -16,6 +16,9 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::path::Path;
 
+/// Where `train.cosine` ends its step size, as a fraction of `train.lr`.
+const ANNEALED_TO: f64 = 0.05;
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
@@ -41,7 +44,8 @@ pub struct TrainConfig {
 
 impl TrainConfig {
     /// Whether a checkpoint made with `other` can continue under these settings: everything but
-    /// the length of the run and how often it is saved must agree.
+    /// the length of the run and how often it is saved must agree (the length too when annealed:
+    /// the schedule is drawn over it).
     fn same_run(&self, other: &Self) -> bool {
         let length = |t: &Self| Self {
             iterations: if t.cosine { t.iterations } else { 0 },
@@ -406,7 +410,7 @@ pub fn train(
         let mut mean = dynamics::meta::mean_of(&grads);
         clip_by_value(&mut mean, train.meta_clip as f32);
         if train.cosine {
-            state.adam.lr = cosine_lr(train.lr, 0.05, state.iteration, train.iterations) as f32;
+            state.adam.lr = cosine_lr(train.lr, ANNEALED_TO, state.iteration, train.iterations) as f32;
         }
         state.adam.step(&mut state.policy.params, &mean);
         state.losses.push(loss);
