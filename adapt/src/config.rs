@@ -92,9 +92,9 @@ pub struct RuleConfig {
     /// weight; 0: every weight (the thesis).
     #[serde(default, skip_serializing_if = "is_default")]
     pub context: usize,
-    /// GBAC: score the adapted model on predictions rolled this many steps through each window's
-    /// future with the recorded actions (a multi-step loss: errors compound as they do in a
-    /// plan), averaged over the steps; 0 or 1: one-step predictions (the thesis).
+    /// GBAC and RBAC: score the (adapted) model on predictions rolled this many steps through
+    /// each window's future with the recorded actions (a multi-step loss: errors compound as they
+    /// do in a plan), averaged over the steps; 0 or 1: one-step predictions (the thesis).
     #[serde(default, skip_serializing_if = "is_default")]
     pub loss_steps: usize,
 }
@@ -390,10 +390,13 @@ impl Config {
                     source_name: format!("{source_name}{place}"),
                     message: e.message().to_string(),
                 })?;
-        // GBAC's alone: no other rule's run depends on it (nor is retrained for it).
+        // GBAC's alone (the multi-step loss GBAC's and RBAC's): no other rule's run depends on
+        // it (nor is retrained for it).
         if config.rule.kind != RuleKind::Gbac {
             config.rule.prior_weight = 0.0;
             config.rule.context = 0;
+        }
+        if !matches!(config.rule.kind, RuleKind::Gbac | RuleKind::Rbac) {
             config.rule.loss_steps = 0;
         }
         config.base = Some(base.clone());
@@ -500,7 +503,7 @@ impl Config {
                 self.rule.prior_weight
             ));
         }
-        if self.rule.kind == RuleKind::Gbac && self.rule.loss_steps > self.train.k {
+        if self.rule.loss_steps > self.train.k {
             return bad(&format!(
                 "rule.loss_steps = {}: a window's future holds train.k = {} transitions",
                 self.rule.loss_steps, self.train.k

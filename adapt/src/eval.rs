@@ -394,6 +394,11 @@ impl Plan<'_> {
             Method::TrueModel => format!("{:?} {:?}", task.task.schedule, loop_cfg),
             // Only GBAC's rollouts depend on its test-time step and prior weight.
             Method::Gbac => format!("{}\n{:?}", self.configs[t].to_toml(), loop_cfg),
+            // RBAC's on its multi-step loss, which its own resolution gives (`per_rule.rbac`).
+            Method::Rbac => {
+                let model = self.model_job(t, method)?.expect("RBAC trains a model");
+                format!("{}\n{:?}", model.config.without_test_adaptation().to_toml(), loop_cfg)
+            }
             _ => format!("{}\n{:?}", self.configs[t].without_gbac_settings().to_toml(), loop_cfg),
         };
         if let Some(mjcf) = &task.task.mjcf {

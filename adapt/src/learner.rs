@@ -174,16 +174,7 @@ impl Learner {
         let Net::Mlp(mlp) = &self.net else {
             panic!("future_loss is the MLP's")
         };
-        let (o, a) = (self.arch.obs, self.arch.act);
-        let n = &self.norms;
-        // e ↦ its shift of the normalized state input (blind inputs stay 0, actions are recorded).
-        let shift = Var::constant(Tensor::from_fn((o, o + a), |r, c| {
-            if r == c && !self.arch.blind.contains(&c) {
-                (n.delta.std[c] / n.obs.std[c]) as f32
-            } else {
-                0.0
-            }
-        }));
+        let shift = self.error_shift();
         let starts = rows - h + 1;
         let mut error: Option<Var<f32>> = None;
         let mut total: Option<Var<f32>> = None;
@@ -207,6 +198,20 @@ impl Learner {
             error = Some(e);
         }
         total.expect("h ≥ 2").mul_scalar(1.0 / h as f32)
+    }
+
+    /// e ↦ its shift of the normalized input: a state error e in Δ-normalized units moves the
+    /// state input by e σ_Δ/σ_s (blind inputs stay 0, actions are recorded).
+    fn error_shift(&self) -> Var<f32> {
+        let (o, a) = (self.arch.obs, self.arch.act);
+        let n = &self.norms;
+        Var::constant(Tensor::from_fn((o, o + a), |r, c| {
+            if r == c && !self.arch.blind.contains(&c) {
+                (n.delta.std[c] / n.obs.std[c]) as f32
+            } else {
+                0.0
+            }
+        }))
     }
 
     /// One round of fitting on the aggregate (Algorithm 6's inner loop), with statistics over
@@ -397,7 +402,10 @@ impl Learner {
 
     /// RBAC's training loss: the LSTM runs from the zero state over each window's M warm-up
     /// transitions and is scored on the next K (back-propagation through all M + K steps).
-    /// Windows are the rows of one batch.
+    /// Windows are the rows of one batch. With `rule.loss_steps = h ≥ 2` the K are scored in
+    /// blocks of h as a plan runs: each block starts from the recorded state and feeds the LSTM
+    /// its own predicted states after that (in [`future_loss`](Self::future_loss)'s units); its
+    /// hidden state runs on through the blocks.
     fn sequence_loss(&self, windows: &[(Batch, Batch)]) -> Var<f32> {
         let Net::Lstm(lstm) = &self.net else {
             panic!("sequence_loss needs the LSTM")
@@ -415,14 +423,35 @@ impl Learner {
             }
             self.xy(&b)
         };
+        let h = self.rule.loss_steps.max(1);
+        let shift = (h > 1).then(|| self.error_shift());
         let mut state = lstm.zero_state(windows.len());
         let mut total: Option<Var<f32>> = None;
+        // The state error carried within a block.
+        let mut error: Option<Var<f32>> = None;
         for i in 0..m + k {
             let (x, y) = at(i);
-            let (pred, next) = lstm.step(&self.params.vars, &x, &state);
+            if i >= m && (i - m) % h == 0 {
+                error = None;
+            }
+            let input = match (&error, &shift) {
+                (Some(e), Some(shift)) => x.add(&e.matmul(shift)),
+                _ => x,
+            };
+            let (pred, next) = lstm.step(&self.params.vars, &input, &state);
             state = next;
             if i >= m {
-                let l = pred.mse(&y);
+                let l = if h == 1 {
+                    pred.mse(&y)
+                } else {
+                    let e = match error.take() {
+                        Some(e) => e.add(&pred.sub(&y)),
+                        None => pred.sub(&y),
+                    };
+                    let l = e.square().mean();
+                    error = Some(e);
+                    l
+                };
                 total = Some(match total {
                     Some(t) => t.add(&l),
                     None => l,
@@ -889,6 +918,58 @@ mod tests {
             if h == 1 {
                 assert_eq!(graph as f32, learner.loss(&learner.params.vars, &xy).item());
             }
+        }
+    }
+
+    #[test]
+    fn rbacs_multi_step_loss_is_the_planners_own_rollout_error() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+        let data = tasks_dataset(2, 30, &mut rng);
+        let arch = Architecture {
+            blind: vec![2],
+            ..small(8, true)
+        };
+        let rule = RuleConfig {
+            kind: RuleKind::Rbac,
+            ..gbac(0.0, 0.0, 0)
+        };
+        let mut learner = Learner::new(arch, rule, 1e-3, &mut rng);
+        learner.norms = data.norms();
+        // A window of path 1: 4 warm-up transitions, then 6 consecutive ones scored.
+        let (past, future) = (data.slice(1, 3, 4), data.slice(1, 7, 6));
+        let Planning::Lstm(mut model) = learner.planning(&learner.params, Precision::F32) else {
+            unreachable!("an LSTM")
+        };
+        let mut ws = model.workspace(1);
+        let row = |v: &[f64], i: usize, n: usize| v[i * n..(i + 1) * n].iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        for i in 0..4 {
+            model.observe(&mut ws, &row(&past.s, i, 3), &row(&past.a, i, 2));
+        }
+        let sd = &learner.norms.delta.std;
+        for h in [1, 2, 4, 6] {
+            learner.rule.loss_steps = h;
+            let graph = learner.sequence_loss(&[(past.clone(), future.clone())]).item() as f64;
+            // The planner's model from the warmed-up state: each block of h starts at the
+            // recorded state and runs on its own predictions; the hidden state runs through.
+            model.begin(&mut ws);
+            let mut s = vec![];
+            let mut reference = 0.0;
+            for i in 0..6 {
+                if i % h == 0 {
+                    s = row(&future.s, i, 3);
+                }
+                let mut next = vec![0.0; 3];
+                model.predict(&mut ws, &s, &row(&future.a, i, 2), &mut next);
+                for c in 0..3 {
+                    let e = (next[c] as f64 - future.next[i * 3 + c]) / sd[c];
+                    reference += e * e / 18.0;
+                }
+                s = next;
+            }
+            assert!(
+                (graph - reference).abs() < 1e-4 * reference.max(1e-3),
+                "{h}-step loss: graph {graph}, planner rollouts {reference}"
+            );
         }
     }
 }
