@@ -174,6 +174,12 @@ enum Command {
         /// rs, cem, icem or mppi, instead of the checkpoint's mpc.planner.
         #[arg(long)]
         planner: Option<PlannerKind>,
+        /// Candidate sequences per plan (the thesis' test budget: 2500 × 15).
+        #[arg(long, default_value_t = run::DEMO_BUDGET.0, value_parser = at_least_one)]
+        candidates: usize,
+        /// Planning horizon.
+        #[arg(long, default_value_t = run::DEMO_BUDGET.1, value_parser = at_least_one)]
+        horizon: usize,
         #[command(flatten)]
         video: VideoArgs,
         /// Last line: {"return", "pre_error_median", "post_error_median"}.
@@ -699,10 +705,12 @@ fn main() -> Result<()> {
             seed,
             precision,
             planner,
+            candidates,
+            horizon,
             video,
             json,
         } => print_rollout(
-            &run::demo(&out, seed, precision, planner, video.options())?,
+            &run::demo(&out, seed, precision, planner, (candidates, horizon), video.options())?,
             json,
             false,
         ),

@@ -532,12 +532,19 @@ pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
     Ok((median(|r| r.pre)?, median(|r| r.post)?, files))
 }
 
-/// `limber demo`: the shipped GBAC cheetah, a joint disabled half-way through the rollout.
+/// The demo's planner budget (candidates × horizon). Chosen on the validation seeds (README,
+/// "Learned control", row 21): the shipped model returns as much there as at the thesis' test
+/// budget 2500 × 15, at a 25th of its cost, so the demo runs in seconds without AMX too.
+pub const DEMO_BUDGET: (usize, usize) = (150, 10);
+
+/// `limber demo`: the shipped GBAC cheetah, a joint disabled half-way through the rollout,
+/// planned at `budget` (candidates, horizon).
 pub fn demo(
     out: &Path,
     seed: u64,
     precision: Option<Precision>,
     planner: Option<PlannerKind>,
+    budget: (usize, usize),
     video: Option<RenderOptions>,
 ) -> Result<RolloutOutcome> {
     std::fs::create_dir_all(out).with_context(|| format!("create {}", out.display()))?;
@@ -564,7 +571,7 @@ pub fn demo(
         steps: Some(steps),
         precision,
         planner,
-        budget: (None, None),
+        budget: (Some(budget.0), Some(budget.1)),
         adaptation: (None, None),
         video,
         out: out.to_path_buf(),

@@ -138,10 +138,10 @@ fn training_writes_a_learning_curve_with_validation_losses_and_errors() {
 fn a_task_file_runs_and_a_bad_value_names_its_field_and_file() {
     let dir = temp("task-file");
     std::fs::create_dir_all(&dir).unwrap();
-    let ck = dir.join("demo");
-    let (ok, _, err) = limber(&["demo", "--out", ck.to_str().unwrap()]);
-    assert!(ok, "{err}");
-    let ck = ck.join("checkpoint.safetensors");
+    let ck = std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/demo/cheetah_gbac.safetensors"
+    ));
     let good = dir.join("bshin_then_ffoot.toml");
     std::fs::write(
         &good,
@@ -236,6 +236,12 @@ fn demo_writes_its_log_and_pictures_and_prints_json() {
     ] {
         assert!(out.join(f).metadata().unwrap().len() > 0, "{f}");
     }
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let (candidates, horizon) = limber::run::DEMO_BUDGET;
+    assert!(
+        summary.contains(&format!("planner: rs {candidates} × {horizon}")),
+        "the demo's budget: {summary}"
+    );
     // `limber errors` rebuilds the pictures from the log alone.
     std::fs::remove_file(out.join("errors.csv")).unwrap();
     let (ok, stdout, err) = limber(&["errors", out.to_str().unwrap()]);
