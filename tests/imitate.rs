@@ -25,18 +25,18 @@ fn temp(name: &str) -> std::path::PathBuf {
 
 /// The quick preset, shrunk to seconds (each `key = ...` line replaced).
 fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
-    tiny_config_of(include_str!("../configs/imitate/quick.toml"), dir)
+    tiny_config_of(include_str!("../configs/imitate/quick.toml"), dir, "30")
 }
 
-/// A preset's text shrunk the same way.
-fn tiny_config_of(preset: &str, dir: &std::path::Path) -> std::path::PathBuf {
+/// A preset's text shrunk the same way, training `iterations` meta-steps.
+fn tiny_config_of(preset: &str, dir: &std::path::Path, iterations: &str) -> std::path::PathBuf {
     let tiny = [
+        ("iterations", iterations),
         ("train_tasks", "4"),
         ("demos_per_task", "2"),
         ("test_tasks", "3"),
         ("test_demos", "2"),
         ("candidates", "40"),
-        ("iterations", "30"),
         ("lstm_hidden", "16"),
         ("sizes", "[2, 4]"),
         ("shots", "[1, 2]"),
@@ -120,7 +120,8 @@ fn eval_prints_one_json_line_and_writes_table_and_chart() {
 #[test]
 fn vision_eval_renders_trains_and_scores_every_method() {
     let dir = temp("vision");
-    let config = tiny_config_of(include_str!("../configs/imitate/vision.toml"), &dir);
+    // A vision meta-step costs about a second here: three of them show every method trains.
+    let config = tiny_config_of(include_str!("../configs/imitate/vision.toml"), &dir, "3");
     let out = dir.join("exp");
     let (ok, stdout, stderr) = limber(&[
         "imitate",
