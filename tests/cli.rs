@@ -2,6 +2,9 @@
 
 use std::process::Command;
 
+/// The checkpoint `limber demo` ships.
+const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/cheetah_gbac.safetensors");
+
 fn limber(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_limber"))
         .args(args)
@@ -138,10 +141,7 @@ fn training_writes_a_learning_curve_with_validation_losses_and_errors() {
 fn a_task_file_runs_and_a_bad_value_names_its_field_and_file() {
     let dir = temp("task-file");
     std::fs::create_dir_all(&dir).unwrap();
-    let ck = std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/assets/demo/cheetah_gbac.safetensors"
-    ));
+    let ck = std::path::Path::new(SHIPPED);
     let good = dir.join("bshin_then_ffoot.toml");
     std::fs::write(
         &good,
@@ -336,7 +336,7 @@ fn a_second_writer_of_a_run_folder_is_refused_and_a_dead_ones_lock_is_taken_over
 
 #[test]
 fn an_ensemble_plans_as_one_model_and_refuses_a_member_for_another_env() {
-    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/cheetah_gbac.safetensors");
+    let demo = SHIPPED;
     let dir = temp("ensemble");
     let run = |name: &str, extra: &[&str]| {
         let out = dir.join(name);
