@@ -186,8 +186,8 @@ pub fn planner_reward(env: &Env) -> impl Fn(&[f32], &[f32], &[f32], &mut [f32]) 
 /// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`, with
 /// one model or an ensemble of MLP `members` (their predictions averaged; each adapts on the same
 /// window; the K-step errors are in the first member's units).
-/// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) carries its hidden
-/// state over the episode, advanced with every real transition (pre-update = the zero state).
+/// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) reads the same
+/// window from the zero state, as it was trained (pre-update = the zero state).
 /// The planner keeps its warm start (iCEM, MPPI) from step to step. `on_step(t, env)` sees the env
 /// after each step (progress bars, snapshots for videos).
 pub fn run(
@@ -207,11 +207,6 @@ pub fn run(
     let mut ws = prior.workspace(1);
     let k = cfg.error_horizon;
     let mut models: VecDeque<Planning> = VecDeque::with_capacity(k + 1);
-    // RBAC: the episode's hidden state, advanced with each real transition.
-    let mut recurrent = match &prior {
-        Planning::Lstm(l) => Some(l.clone()),
-        Planning::Mlp(_) | Planning::Ensemble(_) => None,
-    };
     let mut path = Path {
         obs: env.reset(cfg.seed)?,
         act: vec![],
@@ -221,17 +216,12 @@ pub fn run(
     let mut total = 0.0;
     for t in 0..cfg.steps {
         let clock = Instant::now();
-        let model = match &recurrent {
-            Some(l) => Planning::Lstm(l.clone()),
-            None => {
-                let window = recent(&path, cfg.window, o, a);
-                if Learner::adapts(rule, &window) {
-                    planning(&|l| l.planning(&l.adapt(rule, &window), cfg.precision))
-                } else {
-                    // Without adaptation the prior is the model: share it, no copy of θ*.
-                    prior.clone()
-                }
-            }
+        let window = recent(&path, cfg.window, o, a);
+        let model = match (&prior, &mut ws) {
+            (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, &window)),
+            _ if Learner::adapts(rule, &window) => planning(&|l| l.planning(&l.adapt(rule, &window), cfg.precision)),
+            // Without adaptation the prior is the model: share it, no copy of θ*.
+            _ => prior.clone(),
         };
         let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
         let clock = Instant::now();
@@ -259,9 +249,6 @@ pub fn run(
             event: step.info.event.map(|p| p.describe()),
             dropped,
         });
-        if let (Some(l), PlanningWorkspace::Lstm(w)) = (&mut recurrent, &mut ws) {
-            l.observe(w, &state, &command);
-        }
         path.act.extend(&action);
         path.obs.extend(&step.obs);
         if k == 0 {

@@ -937,14 +937,12 @@ mod tests {
         learner.norms = data.norms();
         // A window of path 1: 4 warm-up transitions, then 6 consecutive ones scored.
         let (past, future) = (data.slice(1, 3, 4), data.slice(1, 7, 6));
-        let Planning::Lstm(mut model) = learner.planning(&learner.params, Precision::F32) else {
+        let Planning::Lstm(prior) = learner.planning(&learner.params, Precision::F32) else {
             unreachable!("an LSTM")
         };
-        let mut ws = model.workspace(1);
+        let mut ws = prior.workspace(1);
+        let model = prior.after(&mut ws, &past);
         let row = |v: &[f64], i: usize, n: usize| v[i * n..(i + 1) * n].iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        for i in 0..4 {
-            model.observe(&mut ws, &row(&past.s, i, 3), &row(&past.a, i, 2));
-        }
         let sd = &learner.norms.delta.std;
         for h in [1, 2, 4, 6] {
             learner.rule.loss_steps = h;

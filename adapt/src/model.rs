@@ -2,6 +2,7 @@
 //! LSTM over frozen weights in f32 or bf16, implementing `mpc::BatchDynamics` with per-thread
 //! scratch.
 
+use crate::data::Batch;
 use dynamics::infer::{
     LstmBf16, LstmBf16Scratch, LstmScratch, LstmWeights, MlpBf16, MlpBf16Scratch, MlpScratch, MlpWeights, NoAmx,
     Precision,
@@ -182,8 +183,8 @@ impl BatchDynamics for MlpDynamics {
 }
 
 /// An LSTM delta-state model for planning: every candidate starts from the model's current
-/// hidden state (`set_state`, advanced by the agent with each real transition) and carries its
-/// own copy along its sequence.
+/// hidden state (RBAC's adaptation: [`after`](Self::after) the newest transitions) and carries
+/// its own copy along its sequence.
 #[derive(Clone)]
 pub struct LstmDynamics {
     net: Arc<FrozenLstm>,
@@ -261,7 +262,25 @@ impl LstmDynamics {
         self.set_state(vec![], vec![]);
     }
 
-    /// Advances the hidden state with a real transition's (s, a), as RBAC does after acting.
+    /// This model with the hidden state it reaches reading `window`'s transitions from the zero
+    /// state: RBAC's adaptation, as it is trained (M warm-up transitions, then the predictions).
+    /// `ws` is any workspace of this model.
+    pub fn after(&self, ws: &mut LstmWorkspace, window: &Batch) -> Self {
+        let mut model = self.clone();
+        model.reset_state();
+        let (o, a) = (self.state_dim(), self.act);
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        for i in 0..window.rows(o) {
+            model.observe(
+                ws,
+                &f32s(&window.s[i * o..(i + 1) * o]),
+                &f32s(&window.a[i * a..(i + 1) * a]),
+            );
+        }
+        model
+    }
+
+    /// Advances the hidden state with a transition's (s, a).
     /// `ws` is any workspace of this model (its first row is used).
     pub fn observe(&mut self, ws: &mut LstmWorkspace, s: &[f32], a: &[f32]) {
         self.begin(ws);

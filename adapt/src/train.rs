@@ -303,23 +303,10 @@ pub fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Opt
             let path = &val.paths[p];
             let mut ws = prior.workspace(1);
             let pre = k_step_error(&prior, &mut ws, path, t, k, std);
-            let adapted = match &prior {
-                Planning::Lstm(l) => {
-                    let mut l = l.clone();
-                    let PlanningWorkspace::Lstm(w) = &mut ws else {
-                        unreachable!("an LSTM's workspace")
-                    };
-                    for i in t - m..t {
-                        let s: Vec<f32> = path.obs[i * o..(i + 1) * o].iter().map(|&v| v as f32).collect();
-                        let u: Vec<f32> = path.act[i * a..(i + 1) * a].iter().map(|&v| v as f32).collect();
-                        l.observe(w, &s, &u);
-                    }
-                    Planning::Lstm(l)
-                }
-                Planning::Mlp(_) | Planning::Ensemble(_) => {
-                    let window = path.transitions(t - m, m, o, a);
-                    learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision)
-                }
+            let window = path.transitions(t - m, m, o, a);
+            let adapted = match (&prior, &mut ws) {
+                (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, &window)),
+                _ => learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision),
             };
             (pre, k_step_error(&adapted, &mut ws, path, t, k, std))
         })

@@ -174,9 +174,9 @@ fn rbac_hidden_state_lowers_the_model_error_after_warm_up() {
     let (pre, post, _) = medians(&loaded, &cfg, suite::test_task('a').unwrap().schedule, 1);
     assert!(
         post < pre,
-        "RBAC's episode state: median error {post} is not below the zero state's {pre}"
+        "RBAC's state after the newest M transitions: median error {post} is not below the zero state's {pre}"
     );
-    // Planned in bf16 (AMX), the hidden state still carries what the episode taught it.
+    // Planned in bf16 (AMX), the hidden state still carries what the window taught it.
     if amx::available() {
         let mut bf16 = cfg.clone();
         bf16.mpc.precision = Precision::Bf16;
