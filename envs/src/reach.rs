@@ -43,20 +43,25 @@ impl Layout {
     /// uniform, the elbow in ±2 rad.
     pub fn sample(rng: &mut impl Rng, colors: [[f32; 3]; TARGETS]) -> Self {
         let mut targets = [[0.0; 2]; TARGETS];
-        let mut placed = 0;
-        while placed < TARGETS {
-            let r = rng.random_range(TARGET_RADII.0..TARGET_RADII.1);
-            let a = rng.random_range(-PI..PI);
-            let p = [r * a.cos(), r * a.sin()];
-            if targets[..placed].iter().all(|q| dist(p, *q) >= TARGET_SEPARATION) {
-                targets[placed] = p;
-                placed += 1;
-            }
-        }
+        place_targets(rng, &mut targets, 0);
         Self {
             targets,
             colors,
             qpos: [rng.random_range(-PI..PI), rng.random_range(-2.0..2.0)],
+        }
+    }
+}
+
+/// Fills `targets[placed..]` as a scene's targets are drawn: uniform over the reachable annulus,
+/// rejection-sampled apart from each other and from the `placed` first ones.
+pub fn place_targets(rng: &mut impl Rng, targets: &mut [[f64; 2]; TARGETS], mut placed: usize) {
+    while placed < TARGETS {
+        let r = rng.random_range(TARGET_RADII.0..TARGET_RADII.1);
+        let a = rng.random_range(-PI..PI);
+        let p = [r * a.cos(), r * a.sin()];
+        if targets[..placed].iter().all(|q| dist(p, *q) >= TARGET_SEPARATION) {
+            targets[placed] = p;
+            placed += 1;
         }
     }
 }

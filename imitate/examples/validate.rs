@@ -3,8 +3,8 @@
 //! of 40 held-out tasks × 10 trials (seed 2, never the reported test seed 1001).
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
-//! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `MB`, `LR`,
-//! `AUGMENT` (0/1), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
+//! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `LSTM` (units; quick: 128), `MB`, `LR`,
+//! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
 //! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3)
 //! and `VISION` (1: the vision preset's network, with
 //! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1, `LAYERS` convolutions of `FILTERS`, the last of stride `LAST_STRIDE`; frames rendered
@@ -62,6 +62,7 @@ fn main() {
         two_head: env("TWO", 0.0) > 0.5,
         inner_steps: env("STEPS", 1.0) as usize,
         bias_transform: env("BT", 10.0) as usize,
+        lstm_hidden: env("LSTM", 512.0) as usize,
         vision: (env("VISION", 0.0) > 0.5).then(|| {
             let preset = imitate::experiment::ImitateConfig::preset("vision").unwrap();
             imitate::policy::VisionConfig {
@@ -97,6 +98,7 @@ fn main() {
         lr: env("LR", 0.001),
         cosine: env("COSINE", 0.0) > 0.5,
         augment: env("AUGMENT", 1.0) > 0.5,
+        distractors: env("DISTRACTORS", 0.0) > 0.5,
         ..TrainConfig::default()
     };
     // `TAG=name`: a checkpoint of its own for another setting (else `METHOD-TASKS`).

@@ -8,7 +8,7 @@ use envs::mujoco::MujocoError;
 use envs::reach::{self, Layout, Reach, ACT_DIM, OBS_DIM, T};
 use mpc::{BatchDynamics, PlannerKind, QpConfig};
 use rand::rngs::StdRng;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
@@ -86,6 +86,31 @@ impl Trajectory {
             })
             .collect();
         Self { obs, actions, tips }
+    }
+
+    /// The same demonstration with the targets other than slot `goal` moved to fresh positions,
+    /// drawn as a scene's are (apart from the goal and each other). The targets are visual only
+    /// and the expert reaches for the goal alone, so the actions stay the expert's: for state
+    /// input this is another true demonstration of the task, and a network can no longer tell
+    /// its training scenes apart by their shape.
+    pub fn with_distractors_moved(&self, goal: usize, rng: &mut impl Rng) -> Self {
+        let slot = |o: &[f32], i: usize| [o[6 + 2 * i] as f64, o[6 + 2 * i + 1] as f64];
+        let mut drawn = [[0.0; 2]; reach::TARGETS];
+        drawn[0] = slot(&self.obs, goal);
+        reach::place_targets(rng, &mut drawn, 1);
+        let mut obs = self.obs.clone();
+        for o in obs.chunks_exact_mut(OBS_DIM) {
+            let others = (0..reach::TARGETS).filter(|&i| i != goal);
+            for (i, p) in others.zip(&drawn[1..]) {
+                o[6 + 2 * i] = p[0] as f32;
+                o[6 + 2 * i + 1] = p[1] as f32;
+            }
+        }
+        Self {
+            obs,
+            actions: self.actions.clone(),
+            tips: self.tips.clone(),
+        }
     }
 
     /// Whether it reached `task`'s target in `layout` (the domain's success test).

@@ -13,6 +13,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -39,6 +40,10 @@ pub struct TrainConfig {
     /// Train on each demonstration turned by a random angle and mirrored at random (exact
     /// symmetries of the arm, [`Trajectory::transformed`](crate::expert::Trajectory::transformed)).
     pub augment: bool,
+    /// Train on each demonstration with its two distractor targets moved to fresh positions
+    /// (state input only: [`Trajectory::with_distractors_moved`](crate::expert::Trajectory::with_distractors_moved)).
+    #[serde(default)]
+    pub distractors: bool,
     pub seed: u64,
 }
 
@@ -66,6 +71,7 @@ impl Default for TrainConfig {
             meta_clip: 20.0,
             checkpoint_every: 250,
             augment: true,
+            distractors: false,
             seed: 0,
         }
     }
@@ -157,6 +163,8 @@ pub enum TrainError {
     Mismatch { path: String, what: &'static str },
     #[error("meta-training needs at least 2 demonstrations per task, the dataset has {0}")]
     TooFewDemos(usize),
+    #[error("train.distractors moves the targets of the state input; a vision policy (policy.vision) sees them in its frames")]
+    DistractorsInFrames,
     #[error("{what}: frames of {got}, the network (policy.vision) reads {want}")]
     ImageSize { what: String, got: String, want: String },
     #[error("the {method} meta-loss became {loss} at iteration {iteration} (lower train.lr or the inner step)")]
@@ -259,6 +267,9 @@ pub fn train(
         return Err(TrainError::TooFewDemos(k));
     }
     let network = Network::new(method, config);
+    if train.distractors && network.vision().is_some() {
+        return Err(TrainError::DistractorsInFrames);
+    }
     let frames = check_frames(&network, frames, "the training frames")?;
     let mut state = if path.exists() {
         let (state, t, recipe) = load_state(path)?;
@@ -319,7 +330,7 @@ pub fn train(
         _ => vec![],
     };
     // Without augmentation every draw is one of these; with it, each draw is made fresh.
-    let plain: Vec<Demo> = if train.augment || frozen {
+    let plain: Vec<Demo> = if train.augment || train.distractors || frozen {
         vec![]
     } else {
         (0..data.demos.len())
@@ -338,10 +349,17 @@ pub fn train(
         // With `recolor`, a task's two demonstrations are drawn from the same rendering copy `r`
         // (the same colours); otherwise each draws its own.
         let demo = |i: usize, r: Option<usize>, rng: &mut StdRng| match frames {
-            _ if !train.augment && !frozen => plain[i].clone(),
+            _ if !plain.is_empty() => plain[i].clone(),
             None => {
-                let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
-                policy.demo(&data.demos[i].transformed(angle, mirror), None)
+                let mut d = Cow::Borrowed(&data.demos[i]);
+                if train.augment {
+                    let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
+                    d = Cow::Owned(d.transformed(angle, mirror));
+                }
+                if train.distractors {
+                    d = Cow::Owned(d.with_distractors_moved(data.tasks[i / k].goal, rng));
+                }
+                policy.demo(&d, None)
             }
             // One of the turned renderings (the first without augmentation), then one of the
             // arena's eight symmetries; frozen convolutions read its feature points from the table.

@@ -224,6 +224,15 @@ fn a_vision_network_refuses_missing_or_other_sized_frames() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("frames of 8 × 6") && e.contains("reads 7 × 6"), "{e}");
+    // Moving distractor targets is an augmentation of the state input, not of frames.
+    let moved = TrainConfig {
+        distractors: true,
+        ..TrainConfig::default()
+    };
+    let e = train(Method::Mil, &config, &moved, &data, None, &path, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("train.distractors") && e.contains("policy.vision"), "{e}");
     assert!(!path.exists(), "nothing written");
 }
 
@@ -443,6 +452,68 @@ fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene(
         for (a, b) in simulated.tips.iter().zip(&predicted.tips) {
             assert!(envs::reach::dist(*a, *b) < 1e-5);
         }
+    }
+}
+
+#[test]
+fn moved_distractors_are_what_the_arm_does_in_the_scene_with_them_moved() {
+    use envs::reach::{dist, Layout, Reach, OBS_DIM, T};
+    use imitate::expert::Trajectory;
+    let mut rng = StdRng::seed_from_u64(12);
+    let layout = Layout::sample(&mut rng, [[1.0, 0.0, 0.0]; 3]);
+    let actions: Vec<[f64; 2]> = (0..T)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
+    let run = |layout: &Layout| {
+        let mut reach = Reach::new().unwrap();
+        reach.reset(layout);
+        let mut t = Trajectory {
+            obs: vec![],
+            actions: vec![],
+            tips: vec![],
+        };
+        for a in &actions {
+            t.obs.extend(reach.observation().map(|x| x as f32));
+            t.actions.extend(a.map(|x| x as f32));
+            reach.step(*a).unwrap();
+            t.tips.push(reach.tip());
+        }
+        t
+    };
+    let original = run(&layout);
+    for goal in 0..3 {
+        let moved = original.with_distractors_moved(goal, &mut rng);
+        let at = |i: usize| [moved.obs[6 + 2 * i] as f64, moved.obs[7 + 2 * i] as f64];
+        let targets = [at(0), at(1), at(2)];
+        assert_eq!(
+            targets[goal],
+            layout.targets[goal].map(|x| x as f32 as f64),
+            "the goal stays"
+        );
+        for i in (0..3).filter(|&i| i != goal) {
+            assert!(dist(targets[i], layout.targets[i]) > 1e-6, "slot {i} is not moved");
+            assert!(
+                (0.08..0.25).contains(&dist(targets[i], [0.0; 2])),
+                "slot {i} outside the annulus"
+            );
+            for j in (0..3).filter(|&j| j != i) {
+                assert!(dist(targets[i], targets[j]) >= 0.1, "slots {i} and {j} overlap");
+            }
+        }
+        // The same actions in the scene with those targets: the same demonstration.
+        let simulated = run(&Layout { targets, ..layout });
+        let worst = simulated
+            .obs
+            .iter()
+            .zip(&moved.obs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "goal {goal}: observations differ by {worst}");
+        assert_eq!(
+            (simulated.actions, simulated.tips),
+            (moved.actions.clone(), moved.tips.clone())
+        );
+        assert_eq!(moved.obs.len(), T * OBS_DIM);
     }
 }
 
