@@ -400,32 +400,39 @@ fn an_annealed_run_resumes_exactly_and_only_into_a_run_of_its_length() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene() {
-    use envs::reach::{Layout, Reach, ACT_DIM, T};
-    use imitate::expert::Trajectory;
-    let mut rng = StdRng::seed_from_u64(11);
-    let layout = Layout::sample(&mut rng, [[1.0, 0.0, 0.0]; 3]);
-    let actions: Vec<[f64; ACT_DIM]> = (0..T)
+/// A scene and random torques in it, and what the arm does with them in MuJoCo.
+fn random_replay(seed: u64) -> (envs::reach::Layout, Vec<[f64; 2]>, imitate::expert::Trajectory) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let layout = envs::reach::Layout::sample(&mut rng, [[1.0, 0.0, 0.0]; 3]);
+    let actions: Vec<[f64; 2]> = (0..envs::reach::T)
         .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
         .collect();
-    let run = |layout: &Layout, actions: &[[f64; ACT_DIM]]| {
-        let mut reach = Reach::new().unwrap();
-        reach.reset(layout);
-        let mut t = Trajectory {
-            obs: vec![],
-            actions: vec![],
-            tips: vec![],
-        };
-        for a in actions {
-            t.obs.extend(reach.observation().map(|x| x as f32));
-            t.actions.extend(a.map(|x| x as f32));
-            reach.step(*a).unwrap();
-            t.tips.push(reach.tip());
-        }
-        t
+    let replayed = replay(&layout, &actions);
+    (layout, actions, replayed)
+}
+
+/// What the arm does in `layout` with `actions`, as a demonstration.
+fn replay(layout: &envs::reach::Layout, actions: &[[f64; 2]]) -> imitate::expert::Trajectory {
+    let mut reach = envs::reach::Reach::new().unwrap();
+    reach.reset(layout);
+    let mut t = imitate::expert::Trajectory {
+        obs: vec![],
+        actions: vec![],
+        tips: vec![],
     };
-    let original = run(&layout, &actions);
+    for a in actions {
+        t.obs.extend(reach.observation().map(|x| x as f32));
+        t.actions.extend(a.map(|x| x as f32));
+        reach.step(*a).unwrap();
+        t.tips.push(reach.tip());
+    }
+    t
+}
+
+#[test]
+fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene() {
+    use envs::reach::Layout;
+    let (layout, actions, original) = random_replay(11);
     for (angle, mirror) in [(0.7, false), (-2.0, true), (3.0, true)] {
         let m = if mirror { -1.0 } else { 1.0 };
         let (c, s) = (f64::cos(angle), f64::sin(angle));
@@ -436,7 +443,7 @@ fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene(
             qpos: [m * layout.qpos[0] + angle, m * layout.qpos[1]],
         };
         let turned_actions: Vec<_> = actions.iter().map(|a| a.map(|x| m * x)).collect();
-        let simulated = run(&turned_layout, &turned_actions);
+        let simulated = replay(&turned_layout, &turned_actions);
         let predicted = original.transformed(angle, mirror);
         let worst = simulated
             .obs
@@ -457,30 +464,9 @@ fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene(
 
 #[test]
 fn moved_distractors_are_what_the_arm_does_in_the_scene_with_them_moved() {
-    use envs::reach::{dist, Layout, Reach, OBS_DIM, T};
-    use imitate::expert::Trajectory;
-    let mut rng = StdRng::seed_from_u64(12);
-    let layout = Layout::sample(&mut rng, [[1.0, 0.0, 0.0]; 3]);
-    let actions: Vec<[f64; 2]> = (0..T)
-        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
-        .collect();
-    let run = |layout: &Layout| {
-        let mut reach = Reach::new().unwrap();
-        reach.reset(layout);
-        let mut t = Trajectory {
-            obs: vec![],
-            actions: vec![],
-            tips: vec![],
-        };
-        for a in &actions {
-            t.obs.extend(reach.observation().map(|x| x as f32));
-            t.actions.extend(a.map(|x| x as f32));
-            reach.step(*a).unwrap();
-            t.tips.push(reach.tip());
-        }
-        t
-    };
-    let original = run(&layout);
+    use envs::reach::{dist, Layout, OBS_DIM, T};
+    let (layout, actions, original) = random_replay(12);
+    let mut rng = StdRng::seed_from_u64(13);
     for goal in 0..3 {
         let moved = original.with_distractors_moved(goal, &mut rng);
         let at = |i: usize| [moved.obs[6 + 2 * i] as f64, moved.obs[7 + 2 * i] as f64];
@@ -501,7 +487,7 @@ fn moved_distractors_are_what_the_arm_does_in_the_scene_with_them_moved() {
             }
         }
         // The same actions in the scene with those targets: the same demonstration.
-        let simulated = run(&Layout { targets, ..layout });
+        let simulated = replay(&Layout { targets, ..layout }, &actions);
         let worst = simulated
             .obs
             .iter()
