@@ -251,47 +251,33 @@ impl LstmDynamics {
         })
     }
 
-    /// The hidden state every planned sequence starts from (one vector per layer; empty = zeros).
-    pub fn set_state(&mut self, h: Vec<Vec<f32>>, c: Vec<Vec<f32>>) {
-        self.h = h;
-        self.c = c;
-    }
-
-    /// Back to the zero state (a new episode).
-    pub fn reset_state(&mut self) {
-        self.set_state(vec![], vec![]);
-    }
-
     /// This model with the hidden state it reaches reading `window`'s transitions from the zero
     /// state: RBAC's adaptation, as it is trained (M warm-up transitions, then the predictions).
-    /// `ws` is any workspace of this model.
+    /// `ws` is any workspace of this model (its first row is used).
     pub fn after(&self, ws: &mut LstmWorkspace, window: &Batch) -> Self {
-        let mut model = self.clone();
-        model.reset_state();
-        let (o, a) = (self.state_dim(), self.act);
-        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        // Empty h and c are the zero state.
+        let mut model = Self {
+            h: vec![],
+            c: vec![],
+            ..self.clone()
+        };
+        let (o, a, hidden) = (self.state_dim(), self.act, self.net.shape().2);
+        let (mut s, mut u, mut next) = (vec![0.0f32; o], vec![0.0f32; a], vec![0.0f32; o]);
         for i in 0..window.rows(o) {
-            model.observe(
-                ws,
-                &f32s(&window.s[i * o..(i + 1) * o]),
-                &f32s(&window.a[i * a..(i + 1) * a]),
-            );
+            s.iter_mut()
+                .zip(&window.s[i * o..(i + 1) * o])
+                .for_each(|(d, &v)| *d = v as f32);
+            u.iter_mut()
+                .zip(&window.a[i * a..(i + 1) * a])
+                .for_each(|(d, &v)| *d = v as f32);
+            model.begin(ws);
+            model.predict(ws, &s, &u, &mut next);
+            (model.h, model.c) = match &ws.scratch {
+                LstmScratchOf::F32(s) => s.row_state(0, hidden),
+                LstmScratchOf::Bf16(s) => s.row_state(0, hidden),
+            };
         }
         model
-    }
-
-    /// Advances the hidden state with a transition's (s, a).
-    /// `ws` is any workspace of this model (its first row is used).
-    pub fn observe(&mut self, ws: &mut LstmWorkspace, s: &[f32], a: &[f32]) {
-        self.begin(ws);
-        let mut next = vec![0.0; s.len()];
-        self.predict(ws, s, a, &mut next);
-        let hidden = self.net.shape().2;
-        let (h, c) = match &ws.scratch {
-            LstmScratchOf::F32(s) => s.row_state(0, hidden),
-            LstmScratchOf::Bf16(s) => s.row_state(0, hidden),
-        };
-        self.set_state(h, c);
     }
 }
 

@@ -19,7 +19,9 @@ pub const SUCCESS_RADIUS: f64 = 0.05;
 pub const SUCCESS_WINDOW: usize = 10;
 /// Joint angles as cosine and sine (4: the shoulder turns freely), fingertip position (2), the
 /// targets' positions (2 each).
-pub const OBS_DIM: usize = 6 + 2 * TARGETS;
+pub const OBS_DIM: usize = TARGETS_AT + 2 * TARGETS;
+/// Where the targets' positions start in an observation (target i at `TARGETS_AT + 2 i`).
+pub const TARGETS_AT: usize = 6;
 pub const ACT_DIM: usize = 2;
 /// Half the arena's side (m).
 pub const ARENA_HALF: f64 = 0.3;
@@ -179,7 +181,7 @@ impl Reach {
         o[..4].copy_from_slice(&[q0.cos(), q0.sin(), q1.cos(), q1.sin()]);
         o[4..6].copy_from_slice(&self.tip());
         for (i, t) in self.layout.targets.iter().enumerate() {
-            o[6 + 2 * i..8 + 2 * i].copy_from_slice(t);
+            o[TARGETS_AT + 2 * i..TARGETS_AT + 2 * i + 2].copy_from_slice(t);
         }
         o
     }

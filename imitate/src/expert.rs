@@ -94,7 +94,8 @@ impl Trajectory {
     /// input this is another true demonstration of the task, and a network can no longer tell
     /// its training scenes apart by their shape.
     pub fn with_distractors_moved(&self, goal: usize, rng: &mut impl Rng) -> Self {
-        let slot = |o: &[f32], i: usize| [o[6 + 2 * i] as f64, o[6 + 2 * i + 1] as f64];
+        let at = |i: usize| reach::TARGETS_AT + 2 * i;
+        let slot = |o: &[f32], i: usize| [o[at(i)] as f64, o[at(i) + 1] as f64];
         let mut drawn = [[0.0; 2]; reach::TARGETS];
         drawn[0] = slot(&self.obs, goal);
         reach::place_targets(rng, &mut drawn, 1);
@@ -102,8 +103,8 @@ impl Trajectory {
         for o in obs.chunks_exact_mut(OBS_DIM) {
             let others = (0..reach::TARGETS).filter(|&i| i != goal);
             for (i, p) in others.zip(&drawn[1..]) {
-                o[6 + 2 * i] = p[0] as f32;
-                o[6 + 2 * i + 1] = p[1] as f32;
+                o[at(i)] = p[0] as f32;
+                o[at(i) + 1] = p[1] as f32;
             }
         }
         Self {

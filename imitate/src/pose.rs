@@ -46,7 +46,12 @@ fn sample(data: &Dataset, frames: &Frames, rng: &mut StdRng) -> Sample {
     let obs = &traj.obs[t * OBS_DIM..(t + 1) * OBS_DIM];
     Sample {
         pixels,
-        targets: std::array::from_fn(|j| [obs[6 + 2 * j], obs[7 + 2 * j]]),
+        targets: std::array::from_fn(|j| {
+            [
+                obs[envs::reach::TARGETS_AT + 2 * j],
+                obs[envs::reach::TARGETS_AT + 2 * j + 1],
+            ]
+        }),
         colors: r.task.colors.map(domain::color),
     }
 }

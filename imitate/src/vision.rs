@@ -5,7 +5,7 @@
 use crate::demos::Dataset;
 use crate::domain::{self, Task};
 use crate::expert::Trajectory;
-use envs::reach::{Layout, OBS_DIM, TARGETS};
+use envs::reach::{Layout, OBS_DIM, TARGETS, TARGETS_AT};
 use envs::render::{ReachCamera, RenderError};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -89,7 +89,7 @@ pub fn with_camera<R>(
 pub fn layout(task: &Task, obs: &[f32]) -> Layout {
     let mut targets = [[0.0; 2]; TARGETS];
     for (i, t) in targets.iter_mut().enumerate() {
-        *t = [obs[6 + 2 * i] as f64, obs[7 + 2 * i] as f64];
+        *t = [obs[TARGETS_AT + 2 * i] as f64, obs[TARGETS_AT + 2 * i + 1] as f64];
     }
     Layout {
         targets,

@@ -469,7 +469,10 @@ fn moved_distractors_are_what_the_arm_does_in_the_scene_with_them_moved() {
     let mut rng = StdRng::seed_from_u64(13);
     for goal in 0..3 {
         let moved = original.with_distractors_moved(goal, &mut rng);
-        let at = |i: usize| [moved.obs[6 + 2 * i] as f64, moved.obs[7 + 2 * i] as f64];
+        let at = |i: usize| {
+            let j = envs::reach::TARGETS_AT + 2 * i;
+            [moved.obs[j] as f64, moved.obs[j + 1] as f64]
+        };
         let targets = [at(0), at(1), at(2)];
         assert_eq!(
             targets[goal],
