@@ -173,17 +173,20 @@ const COLORS: [RGBColor; 5] = [
 ];
 
 /// `eval_imitation.{png,svg}`: success against dataset size per method, one panel per shot count,
-/// the random policy as a dashed line.
+/// the random policy as a dashed line, the legend in a strip of its own (so that it hides no line).
 fn chart(dir: &Path, rows: &[Row]) -> Result<Vec<PathBuf>> {
     plots::register_font();
     let (png, svg) = (dir.join("eval_imitation.png"), dir.join("eval_imitation.svg"));
     let mut shots: Vec<usize> = rows.iter().filter(|r| r.shots > 0).map(|r| r.shots).collect();
     shots.sort_unstable();
     shots.dedup();
-    let size = (560 * shots.len().max(1) as u32, 420);
+    let size = (520 * shots.len().max(1) as u32 + LEGEND_WIDTH, 420);
     plots::png_and_svg!(png, svg, size, |area| draw(&area, rows, &shots));
     Ok(vec![png, svg])
 }
+
+/// The legend strip's width in pixels.
+const LEGEND_WIDTH: u32 = 150;
 
 fn draw<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -191,73 +194,77 @@ fn draw<DB: DrawingBackend>(
     shots: &[usize],
 ) -> Result<()> {
     area.fill(&WHITE).map_err(err)?;
+    let (panels, legend) = area.split_horizontally(area.dim_in_pixel().0 - LEGEND_WIDTH);
     let sizes = rows.iter().map(|r| r.dataset_size).filter(|&s| s > 0);
     let (min_size, max_size) = (sizes.clone().min().unwrap_or(1) as f64, sizes.max().unwrap_or(1) as f64);
     let random = rows.iter().find(|r| r.method == "random").map(|r| 100.0 * r.success);
-    for (panel, &k) in area.split_evenly((1, shots.len().max(1))).iter().zip(shots) {
+    let methods: Vec<(&str, RGBColor)> = Method::ALL
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| rows.iter().any(|r| r.method == m.name()))
+        .map(|(i, m)| (m.name(), COLORS[i % COLORS.len()]))
+        .collect();
+    for (panel, &k) in panels.split_evenly((1, shots.len().max(1))).iter().zip(shots) {
         let mut chart = ChartBuilder::on(panel)
             .caption(format!("{k}-shot success on held-out tasks"), ("sans-serif", 18))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(50)
-            // Room above 100% for the legend, so that it hides no line.
-            .build_cartesian_2d((min_size * 0.7..max_size * 1.4).log_scale(), 0.0..135.0)
+            .build_cartesian_2d((min_size * 0.7..max_size * 1.4).log_scale(), 0.0..102.0)
             .map_err(err)?;
         chart
             .configure_mesh()
             .x_desc("meta-training demonstrations")
             .y_desc("success (%)")
-            .y_labels(8)
-            .y_label_formatter(&|y| if *y <= 100.0 { format!("{y:.0}") } else { String::new() })
+            .y_labels(6)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.0}"))
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(err)?;
-        let methods: Vec<String> = Method::ALL.iter().map(|m| m.name().to_string()).collect();
-        for (i, m) in methods.iter().enumerate() {
+        for &(m, c) in &methods {
             let mut pts: Vec<(f64, f64)> = rows
                 .iter()
-                .filter(|r| &r.method == m && r.shots == k)
+                .filter(|r| r.method == m && r.shots == k)
                 .map(|r| (r.dataset_size as f64, 100.0 * r.success))
                 .collect();
-            if pts.is_empty() {
-                continue;
-            }
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let c = COLORS[i % COLORS.len()];
             chart
                 .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(err)?
-                .label(m.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                .map_err(err)?;
             chart
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
                 .map_err(err)?;
         }
         if let Some(r) = random {
-            let lo = rows
-                .iter()
-                .map(|r| r.dataset_size)
-                .filter(|&s| s > 0)
-                .min()
-                .unwrap_or(1) as f64;
             chart
                 .draw_series(DashedLineSeries::new(
-                    vec![(lo, r), (max_size, r)],
+                    vec![(min_size, r), (max_size, r)],
                     6,
                     4,
                     BLACK.stroke_width(1),
                 ))
-                .map_err(err)?
-                .label("random torques")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
+                .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperMiddle)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
+    }
+    let font = ("sans-serif", 13).into_font();
+    let entry = |i: usize| 50 + 22 * i as i32;
+    for (i, &(m, c)) in methods.iter().enumerate() {
+        let y = entry(i);
+        legend
+            .draw(&PathElement::new(vec![(8, y), (30, y)], c.stroke_width(2)))
+            .map_err(err)?;
+        legend.draw(&Text::new(m, (38, y - 7), font.clone())).map_err(err)?;
+    }
+    if random.is_some() {
+        let y = entry(methods.len());
+        for x in [8, 20] {
+            legend
+                .draw(&PathElement::new(vec![(x, y), (x + 6, y)], BLACK.stroke_width(1)))
+                .map_err(err)?;
+        }
+        legend
+            .draw(&Text::new("random torques", (38, y - 7), font))
             .map_err(err)?;
     }
     Ok(())
