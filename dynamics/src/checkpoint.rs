@@ -2,7 +2,8 @@
 //! (architecture, normalizers, config, version), so Python tools can open them too. safetensors
 //! has no checksum, so the header also carries an xxh3 hash of every tensor's bytes and of the
 //! other metadata (`checksums`), checked on load: a flipped bit is an error naming the file and
-//! the first tensor (or `metadata`) that differs, not a model that silently plans badly.
+//! the first tensor (or `metadata`) that differs, not a model that silently plans badly. A file
+//! without its checksum table does not load.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -55,8 +56,8 @@ pub enum CheckpointError {
 
 /// The metadata key of the checksums: `{"tensors": {name: hex}, "metadata": hex}`.
 const CHECKSUMS: &str = "checksums";
-/// A second key saying the file has checksums (and covered by them), so that a flipped bit in
-/// the key above cannot make a checked file pass for one written before checksums existed.
+/// A second key saying the file has checksums (and covered by them), so that a lost table is
+/// named as such.
 const INTEGRITY: (&str, &str) = ("integrity", "xxh3");
 
 fn xxh3(bytes: &[u8]) -> String {
@@ -275,30 +276,23 @@ impl<T: Float> Checkpoint<T> {
             path: path.clone(),
             what,
         };
-        // Files written before checksums existed load unchecked, with a warning.
+        // No checksum table is corruption too: files written before Limber checked its files no
+        // longer load unchecked, since damaged key names made a checked file pass for one of those
+        // (fuzzing found it through both the table's key and the integrity marker's).
         let marked = metadata.remove(INTEGRITY.0).is_some();
-        let sums: Option<BTreeMap<String, String>> = match metadata.remove(CHECKSUMS) {
-            None if marked => return Err(corrupt("the checksum table (it is gone)".into())),
-            None if metadata.get("format").and_then(|f| f.as_str()) != Some("limber") => {
-                return Err(corrupt("the header (no Limber format, no checksums)".into()))
-            }
-            None => {
-                eprintln!(
-                    "warning: {} has no checksums (written before Limber checked its files); loading it unchecked",
-                    path.display()
-                );
-                None
-            }
-            Some(v) => {
-                let stored = header.metadata().as_ref().expect("a checksum entry means metadata");
-                if v["metadata"].as_str() != Some(&metadata_hash(stored.iter())) {
-                    return Err(corrupt("the metadata".into()));
-                }
-                let tensors =
-                    serde_json::from_value(v["tensors"].clone()).map_err(|_| corrupt("the checksum table".into()))?;
-                Some(tensors)
-            }
+        let Some(v) = metadata.remove(CHECKSUMS) else {
+            return Err(corrupt(if marked {
+                "the checksum table (it is gone)".into()
+            } else {
+                "the header (no checksum table: damaged, or written before Limber checked its files)".into()
+            }));
         };
+        let stored = header.metadata().as_ref().expect("a checksum entry means metadata");
+        if v["metadata"].as_str() != Some(&metadata_hash(stored.iter())) {
+            return Err(corrupt("the metadata".into()));
+        }
+        let sums: BTreeMap<String, String> =
+            serde_json::from_value(v["tensors"].clone()).map_err(|_| corrupt("the checksum table".into()))?;
         let mut tensors = Vec::new();
         let mut names: Vec<String> = st.names().into_iter().map(String::from).collect();
         names.sort();
@@ -324,20 +318,16 @@ impl<T: Float> Checkpoint<T> {
                     })
                 }
             };
-            if let Some(sums) = &sums {
-                if sums.get(&name) != Some(&xxh3(view.data())) {
-                    return Err(corrupt(format!("tensor `{name}`")));
-                }
+            if sums.get(&name) != Some(&xxh3(view.data())) {
+                return Err(corrupt(format!("tensor `{name}`")));
             }
             let size = std::mem::size_of::<T>();
             let values = view.data().chunks_exact(size).map(T::from_le_bytes).collect();
             tensors.push((name, Tensor::from_vec(values, shape)));
         }
-        if let Some(sums) = &sums {
-            // A tensor the checksums list but the file lacks (its header edited) is corruption too.
-            if let Some(name) = sums.keys().find(|n| !tensors.iter().any(|(t, _)| t == *n)) {
-                return Err(corrupt(format!("the tensor list (`{name}` is gone)")));
-            }
+        // A tensor the checksums list but the file lacks (its header edited) is corruption too.
+        if let Some(name) = sums.keys().find(|n| !tensors.iter().any(|(t, _)| t == *n)) {
+            return Err(corrupt(format!("the tensor list (`{name}` is gone)")));
         }
         Ok(Self {
             tensors,

@@ -139,7 +139,7 @@ fn checkpoints_round_trip_and_name_what_does_not_match() {
 }
 
 #[test]
-fn a_flipped_bit_anywhere_is_named_and_old_files_still_load() {
+fn a_flipped_bit_anywhere_is_named_and_a_file_without_checksums_is_refused() {
     let dir = std::env::temp_dir().join(format!("limber-ckpt-bits-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("model.safetensors");
@@ -186,7 +186,12 @@ fn a_flipped_bit_anywhere_is_named_and_old_files_still_load() {
     std::fs::write(&path, &bad).unwrap();
     let e = Checkpoint::<f32>::load(&path).unwrap_err().to_string();
     assert!(e.contains("checksum"), "{e}");
-    // A file without checksums (as written before they existed) loads.
+    // Both keys damaged (what fuzzing found next), or a file without checksums (as written
+    // before they existed), is refused: neither can pass for a checked file.
+    let mut both = good.clone();
+    for key in ["checksums", "integrity"] {
+        both[8 + text.find(key).unwrap() + 4] = b']';
+    }
     let mut plain = header.clone();
     let meta = plain["__metadata__"].as_object_mut().unwrap();
     meta.remove("checksums");
@@ -195,12 +200,11 @@ fn a_flipped_bit_anywhere_is_named_and_old_files_still_load() {
     let mut old = (plain_header.len() as u64).to_le_bytes().to_vec();
     old.extend(&plain_header);
     old.extend(&good[8 + header_len..]);
-    std::fs::write(&path, &old).unwrap();
-    let loaded = Checkpoint::<f32>::load(&path).unwrap();
-    assert_eq!(
-        loaded.params(&mlp.param_shapes(), "").unwrap().values(),
-        params.values()
-    );
+    for bytes in [both, old] {
+        std::fs::write(&path, &bytes).unwrap();
+        let e = Checkpoint::<f32>::load(&path).unwrap_err().to_string();
+        assert!(e.contains("no checksum table"), "{e}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
