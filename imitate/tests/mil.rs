@@ -429,6 +429,11 @@ fn replay(layout: &envs::reach::Layout, actions: &[[f64; 2]]) -> imitate::expert
     t
 }
 
+/// The largest elementwise difference of two observation sequences.
+fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
 #[test]
 fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene() {
     use envs::reach::Layout;
@@ -445,12 +450,7 @@ fn turned_and_mirrored_demonstrations_are_what_the_arm_does_in_the_turned_scene(
         let turned_actions: Vec<_> = actions.iter().map(|a| a.map(|x| m * x)).collect();
         let simulated = replay(&turned_layout, &turned_actions);
         let predicted = original.transformed(angle, mirror);
-        let worst = simulated
-            .obs
-            .iter()
-            .zip(&predicted.obs)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+        let worst = largest_difference(&simulated.obs, &predicted.obs);
         assert!(
             worst < 1e-4,
             "angle {angle}, mirror {mirror}: observations differ by {worst}"
@@ -491,12 +491,7 @@ fn moved_distractors_are_what_the_arm_does_in_the_scene_with_them_moved() {
         }
         // The same actions in the scene with those targets: the same demonstration.
         let simulated = replay(&Layout { targets, ..layout }, &actions);
-        let worst = simulated
-            .obs
-            .iter()
-            .zip(&moved.obs)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+        let worst = largest_difference(&simulated.obs, &moved.obs);
         assert!(worst < 1e-6, "goal {goal}: observations differ by {worst}");
         assert_eq!(
             (simulated.actions, simulated.tips),
