@@ -34,8 +34,7 @@ fn main() {
         ..PolicyConfig::default()
     };
     let clock = std::time::Instant::now();
-    let frames =
-        imitate::vision::Frames::render(&data, v.width, v.height, (v.renderings, v.recolor), 0, || {}).unwrap();
+    let frames = imitate::vision::Frames::render(&data, &v, v.renderings, 0, || {}).unwrap();
     eprintln!("rendered in {:.0} s", clock.elapsed().as_secs_f64());
     let network = Network::new(Method::Mil, &policy);
     let mut params = network.init::<f32>(&mut rand::rngs::StdRng::seed_from_u64(0));

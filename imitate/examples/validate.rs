@@ -4,8 +4,8 @@
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
 //! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `LSTM` (units; quick: 128), `MB`, `LR`,
-//! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
-//! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3)
+//! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets; with `VISION=1` in the turned renderings), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
+//! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3), `EVAL` (1: score the checkpoint as saved, no training)
 //! and `VISION` (1: the vision preset's network, with
 //! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1, `LAYERS` convolutions of `FILTERS`, the last of stride `LAST_STRIDE`; frames rendered
 //! at start) in the
@@ -73,6 +73,7 @@ fn main() {
                 last_stride: std::env::var("LAST_STRIDE").ok().map(|s| s.parse().expect("a stride")),
                 renderings: env("RENDERINGS", 4.0) as usize,
                 recolor: env("RECOLOR", 0.0) > 0.5,
+                distractors: env("DISTRACTORS", 0.0) > 0.5,
                 ..preset.policy.vision.unwrap()
             }
         }),
@@ -82,7 +83,7 @@ fn main() {
     let render = |data: &Dataset, copies| {
         let v = policy.vision.as_ref()?;
         let clock = std::time::Instant::now();
-        let f = imitate::vision::Frames::render(data, v.width, v.height, (copies, v.recolor), 0, || {}).unwrap();
+        let f = imitate::vision::Frames::render(data, v, copies, 0, || {}).unwrap();
         eprintln!(
             "rendered {} demonstrations in {:.0} s",
             data.demos.len(),
@@ -90,7 +91,6 @@ fn main() {
         );
         Some(f)
     };
-    let train_frames = render(&train_data, policy.vision.as_ref().map_or(1, |v| v.renderings));
     let frames = render(&validation, 1);
     let t = TrainConfig {
         iterations,
@@ -98,12 +98,25 @@ fn main() {
         lr: env("LR", 0.001),
         cosine: env("COSINE", 0.0) > 0.5,
         augment: env("AUGMENT", 1.0) > 0.5,
-        distractors: env("DISTRACTORS", 0.0) > 0.5,
+        // With `VISION=1`, `DISTRACTORS` moves them in the renderings instead.
+        distractors: env("DISTRACTORS", 0.0) > 0.5 && policy.vision.is_none(),
         ..TrainConfig::default()
     };
     // `TAG=name`: a checkpoint of its own for another setting (else `METHOD-TASKS`).
     let tag = std::env::var("TAG").map_or(String::new(), |t| format!("-{t}"));
     let path = dir.join(format!("{method}-{tasks}{tag}.safetensors"));
+    // `EVAL=1`: score the checkpoint as it is (say a run stopped early), neither rendering the
+    // training frames nor training.
+    if env("EVAL", 0.0) > 0.5 {
+        let trained = imitate::train::load(&path).unwrap();
+        return score(
+            &trained,
+            &validation,
+            frames.as_ref(),
+            &format!("{method} {tasks} tasks (as saved)"),
+        );
+    }
+    let train_frames = render(&train_data, policy.vision.as_ref().map_or(1, |v| v.renderings));
     let clock = std::time::Instant::now();
     let (trained, losses) = train(
         method,
@@ -125,11 +138,18 @@ fn main() {
         clock.elapsed().as_secs_f64(),
         tail.clone().sum::<f32>() / tail.count().max(1) as f32
     );
+    score(
+        &trained,
+        &validation,
+        frames.as_ref(),
+        &format!("{method} {tasks} tasks {iterations} iterations"),
+    );
+}
+
+/// Prints the one- and five-shot success counts of `policy` on `data` (10 trials a task).
+fn score(policy: &imitate::train::Policy, data: &Dataset, frames: Option<&imitate::vision::Frames>, name: &str) {
     for shots in [1, 5] {
-        let hits = imitate::eval::success(&trained, &validation, frames.as_ref(), shots, 10, 0).unwrap();
-        println!(
-            "{method} {tasks} tasks {iterations} iterations: {shots}-shot {hits}/{}",
-            validation.tasks.len() * 10
-        );
+        let hits = imitate::eval::success(policy, data, frames, shots, 10, 0).unwrap();
+        println!("{name}: {shots}-shot {hits}/{}", data.tasks.len() * 10);
     }
 }

@@ -238,9 +238,7 @@ impl Experiment {
         });
         let renderings = if split == Split::Train { v.renderings } else { 1 };
         let seed = self.config.train.seed;
-        let f = Frames::render(data, v.width, v.height, (renderings, v.recolor), seed, || {
-            progress(Progress::Demo)
-        })?;
+        let f = Frames::render(data, v, renderings, seed, || progress(Progress::Demo))?;
         Ok(Some(f))
     }
 

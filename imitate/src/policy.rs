@@ -122,6 +122,12 @@ pub struct VisionConfig {
     /// training task ([`crate::vision::recolored`]): the colours then no longer tell the task.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub recolor: bool,
+    /// Each turned rendering also with the two distractor targets moved to fresh positions
+    /// ([`Trajectory::with_distractors_moved`](crate::expert::Trajectory::with_distractors_moved)):
+    /// the scene's shape then no longer tells the task either (what `train.distractors` does for
+    /// the state input; a vision policy's state has no targets, so the copy is exact).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub distractors: bool,
     /// Steps of pose pretraining before meta-training (0: none): the convolutions learn, with a
     /// small head, where the target of a given colour is in a training frame ([`crate::pose`]).
     #[serde(default)]

@@ -42,7 +42,7 @@ fn sample(data: &Dataset, frames: &Frames, rng: &mut StdRng) -> Sample {
     let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
     let frame = &r.pixels[t * frames.frame_len()..(t + 1) * frames.frame_len()];
     let pixels = vision::to_unit(&vision::symmetry(frame, frames.width, frames.height, turns, mirror));
-    let traj = r.scene(&data.demos[i], turns, mirror);
+    let traj = r.scene(turns, mirror);
     let obs = &traj.obs[t * OBS_DIM..(t + 1) * OBS_DIM];
     Sample {
         pixels,

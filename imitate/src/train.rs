@@ -163,7 +163,7 @@ pub enum TrainError {
     Mismatch { path: String, what: &'static str },
     #[error("meta-training needs at least 2 demonstrations per task, the dataset has {0}")]
     TooFewDemos(usize),
-    #[error("train.distractors moves the targets of the state input; a vision policy (policy.vision) sees them in its frames")]
+    #[error("train.distractors moves the targets of the state input; a vision policy sees them in its frames: set policy.vision.distractors to render them moved")]
     DistractorsInFrames,
     #[error("{what}: frames of {got}, the network (policy.vision) reads {want}")]
     ImageSize { what: String, got: String, want: String },
@@ -374,7 +374,7 @@ pub fn train(
                     (0, 0, false)
                 };
                 let rendering = &f.demos[i][r];
-                let traj = rendering.scene(&data.demos[i], turns, mirror);
+                let traj = rendering.scene(turns, mirror);
                 if frozen {
                     let d = policy.demo(&traj, None);
                     let points = Var::constant(table[i][r][turns + 4 * usize::from(mirror)].clone());

@@ -5,6 +5,7 @@
 use crate::demos::Dataset;
 use crate::domain::{self, Task};
 use crate::expert::Trajectory;
+use crate::policy::VisionConfig;
 use envs::reach::{Layout, OBS_DIM, TARGETS, TARGETS_AT};
 use envs::render::{ReachCamera, RenderError};
 use rand::rngs::StdRng;
@@ -13,13 +14,12 @@ use rayon::prelude::*;
 use std::cell::RefCell;
 use std::f64::consts::PI;
 
-/// One rendering of a demonstration: the turn and mirror applied to it
-/// ([`Trajectory::transformed`]), the task as drawn (its own, or recoloured: [`recolored`]) and
-/// its T frames, RGB bytes, row-major from the top-left.
+/// One rendering of a demonstration: the demonstration as drawn (its own, or turned and mirrored
+/// by [`Trajectory::transformed`], perhaps with its distractors moved), the task as drawn (its
+/// own, or recoloured: [`recolored`]) and its T frames, RGB bytes, row-major from the top-left.
 #[derive(Clone, Debug)]
 pub struct Rendering {
-    pub angle: f64,
-    pub mirror: bool,
+    pub demo: Trajectory,
     pub task: Task,
     pub pixels: Vec<u8>,
 }
@@ -48,11 +48,10 @@ pub fn recolored(task: &Task, t: usize, c: usize, seed: u64) -> Task {
 }
 
 impl Rendering {
-    /// `demo` as this rendering shows it, then in one of the arena's eight symmetries: the
-    /// trajectory whose frames are [`symmetry`]`(&self.pixels, …, quarter_turns, mirror)`.
-    pub fn scene(&self, demo: &Trajectory, quarter_turns: usize, mirror: bool) -> Trajectory {
-        demo.transformed(self.angle, self.mirror)
-            .transformed(quarter_turns as f64 * PI / 2.0, mirror)
+    /// The demonstration in one of the arena's eight symmetries: the trajectory whose frames are
+    /// [`symmetry`]`(&self.pixels, …, quarter_turns, mirror)`.
+    pub fn scene(&self, quarter_turns: usize, mirror: bool) -> Trajectory {
+        self.demo.transformed(quarter_turns as f64 * PI / 2.0, mirror)
     }
 }
 
@@ -122,17 +121,18 @@ pub fn render(cam: &mut ReachCamera, task: &Task, traj: &Trajectory) -> Result<V
 }
 
 impl Frames {
-    /// Renders `data` (both cores, one camera each); copy `c > 0` of demonstration `i` is turned by
-    /// an angle and mirrored as drawn from `seed`, `c` and `i`, and with `recolor` drawn in the
-    /// colours of another training task ([`recolored`]).
+    /// Renders `data` at `vision`'s size (both cores, one camera each) in `copies` renderings per
+    /// demonstration: copy `c > 0` of demonstration `i` is turned by an angle and mirrored as
+    /// drawn from `seed`, `c` and `i`, with `vision.recolor` drawn in the colours of another
+    /// training task ([`recolored`]), with `vision.distractors` with its distractors moved.
     pub fn render(
         data: &Dataset,
-        width: usize,
-        height: usize,
-        (copies, recolor): (usize, bool),
+        vision: &VisionConfig,
+        copies: usize,
         seed: u64,
         progress: impl Fn() + Sync,
     ) -> Result<Self, RenderError> {
+        let (width, height) = (vision.width, vision.height);
         let k = data.recipe.demos_per_task;
         let demos = (0..data.demos.len())
             .into_par_iter()
@@ -140,25 +140,24 @@ impl Frames {
                 let own = &data.tasks[i / k];
                 let r = (0..copies.max(1))
                     .map(|c| {
-                        let (angle, mirror) = if c == 0 {
-                            (0.0, false)
+                        let (demo, task) = if c == 0 {
+                            (data.demos[i].clone(), *own)
                         } else {
                             let mut rng = StdRng::seed_from_u64(seed ^ ((i as u64) << 16) ^ c as u64);
-                            (rng.random_range(-PI..PI), rng.random_bool(0.5))
+                            let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
+                            let mut demo = data.demos[i].transformed(angle, mirror);
+                            if vision.distractors {
+                                demo = demo.with_distractors_moved(own.goal, &mut rng);
+                            }
+                            let task = if vision.recolor {
+                                recolored(own, i / k, c, seed)
+                            } else {
+                                *own
+                            };
+                            (demo, task)
                         };
-                        let task = if recolor && c > 0 {
-                            recolored(own, i / k, c, seed)
-                        } else {
-                            *own
-                        };
-                        let traj = data.demos[i].transformed(angle, mirror);
-                        let pixels = with_camera(width, height, |cam| render(cam, &task, &traj))?;
-                        Ok(Rendering {
-                            angle,
-                            mirror,
-                            task,
-                            pixels,
-                        })
+                        let pixels = with_camera(width, height, |cam| render(cam, &task, &demo))?;
+                        Ok(Rendering { demo, task, pixels })
                     })
                     .collect::<Result<Vec<_>, RenderError>>();
                 progress();

@@ -25,6 +25,7 @@ const TINY_VISION: VisionConfig = VisionConfig {
     last_stride: None,
     renderings: 1,
     recolor: false,
+    distractors: false,
     pretrain: 0,
     freeze: false,
 };
@@ -564,8 +565,11 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
             .map(|i| {
                 (0..2)
                     .map(|c| Rendering {
-                        angle: if c == 0 { 0.0 } else { rng.random_range(-3.0..3.0) },
-                        mirror: c == 1,
+                        demo: if c == 0 {
+                            data.demos[i].clone()
+                        } else {
+                            data.demos[i].transformed(rng.random_range(-3.0..3.0), true)
+                        },
                         task: data.tasks[i / data.recipe.demos_per_task],
                         pixels: (0..envs::reach::T * frame).map(|_| rng.random()).collect(),
                     })
@@ -662,17 +666,76 @@ fn recoloured_renderings_show_one_task_in_new_colours() {
     // same new colours, and the pixels show them.
     let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
     let k = data.recipe.demos_per_task;
-    let (w, h) = (80, 64);
-    let plain = Frames::render(&data, w, h, (3, false), 5, || {}).unwrap();
-    let colored = Frames::render(&data, w, h, (3, true), 5, || {}).unwrap();
+    let vision = VisionConfig {
+        width: 80,
+        height: 64,
+        ..TINY_VISION
+    };
+    let plain = Frames::render(&data, &vision, 3, 5, || {}).unwrap();
+    let recolor = VisionConfig {
+        recolor: true,
+        ..vision
+    };
+    let colored = Frames::render(&data, &recolor, 3, 5, || {}).unwrap();
     for (i, (p, q)) in plain.demos.iter().zip(&colored.demos).enumerate() {
         assert_eq!(q[0].task, data.tasks[i / k]);
         assert!(q[0].pixels == p[0].pixels, "copy 0 as demonstrated");
         for c in 1..3 {
             assert_eq!(q[c].task, colored.demos[i / k * k][c].task, "one task's copy {c}");
-            assert_eq!((q[c].angle, q[c].mirror), (p[c].angle, p[c].mirror), "the same turn");
+            assert_eq!(q[c].demo.obs, p[c].demo.obs, "the same turn");
             assert_ne!(q[c].task.colors, data.tasks[i / k].colors);
             assert!(q[c].pixels != p[c].pixels, "drawn in the new colours");
+        }
+    }
+}
+
+#[test]
+fn renderings_with_moved_distractors_keep_the_arm_the_goal_and_the_turn() {
+    use envs::reach::{dist, OBS_DIM, TARGETS_AT};
+    use imitate::policy::VISION_STATE;
+    use imitate::vision::{render, with_camera, Frames};
+    let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
+    let k = data.recipe.demos_per_task;
+    let vision = VisionConfig {
+        width: 80,
+        height: 64,
+        ..TINY_VISION
+    };
+    let plain = Frames::render(&data, &vision, 3, 5, || {}).unwrap();
+    let moved = VisionConfig {
+        distractors: true,
+        ..vision
+    };
+    let frames = Frames::render(&data, &moved, 3, 5, || {}).unwrap();
+    let slot = |o: &[f32], j: usize| [o[TARGETS_AT + 2 * j] as f64, o[TARGETS_AT + 2 * j + 1] as f64];
+    for (i, (p, q)) in plain.demos.iter().zip(&frames.demos).enumerate() {
+        let goal = data.tasks[i / k].goal;
+        assert!(
+            q[0].pixels == p[0].pixels && q[0].demo.obs == p[0].demo.obs,
+            "copy 0 as demonstrated"
+        );
+        for c in 1..3 {
+            let (a, b) = (&p[c].demo, &q[c].demo);
+            assert_eq!(
+                (&a.actions, &a.tips),
+                (&b.actions, &b.tips),
+                "the same turned demonstration"
+            );
+            for (x, y) in a.obs.chunks_exact(OBS_DIM).zip(b.obs.chunks_exact(OBS_DIM)) {
+                assert_eq!(x[..VISION_STATE], y[..VISION_STATE], "what the policy reads of the arm");
+                assert_eq!(slot(x, goal), slot(y, goal), "the goal stays");
+                for j in (0..3).filter(|&j| j != goal) {
+                    assert!(
+                        dist(slot(x, j), slot(y, j)) > 1e-6,
+                        "copy {c}: distractor {j} not moved"
+                    );
+                    assert_eq!(slot(y, j), slot(&b.obs, j), "one place for the whole demonstration");
+                }
+            }
+            // The frames are MuJoCo's of the scene as moved, and differ from the unmoved ones.
+            let drawn = with_camera(80, 64, |cam| render(cam, &q[c].task, b)).unwrap();
+            assert!(drawn == q[c].pixels);
+            assert!(q[c].pixels != p[c].pixels, "copy {c}: the moved targets are drawn");
         }
     }
 }
