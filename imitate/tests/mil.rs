@@ -642,10 +642,23 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Renderings at the vision preset's frame size, plain.
+const FRAMES: VisionConfig = VisionConfig {
+    width: 80,
+    height: 64,
+    ..TINY_VISION
+};
+
+/// Every demonstration of `data` in three renderings (seed 5), drawn plain and with `changed`.
+fn three_renderings(data: &Dataset, changed: VisionConfig) -> (imitate::vision::Frames, imitate::vision::Frames) {
+    let render = |v: &VisionConfig| imitate::vision::Frames::render(data, v, 3, 5, || {}).unwrap();
+    (render(&FRAMES), render(&changed))
+}
+
 #[test]
 fn recoloured_renderings_show_one_task_in_new_colours() {
     use imitate::domain::Task;
-    use imitate::vision::{recolored, Frames};
+    use imitate::vision::recolored;
     let held_out: Vec<usize> = Task::list(Split::Test, 9, 500).iter().map(Task::target_color).collect();
     let task = Task::list(Split::Train, 1, 1)[0];
     let mut targets = std::collections::BTreeSet::new();
@@ -666,17 +679,13 @@ fn recoloured_renderings_show_one_task_in_new_colours() {
     // same new colours, and the pixels show them.
     let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
     let k = data.recipe.demos_per_task;
-    let vision = VisionConfig {
-        width: 80,
-        height: 64,
-        ..TINY_VISION
-    };
-    let plain = Frames::render(&data, &vision, 3, 5, || {}).unwrap();
-    let recolor = VisionConfig {
-        recolor: true,
-        ..vision
-    };
-    let colored = Frames::render(&data, &recolor, 3, 5, || {}).unwrap();
+    let (plain, colored) = three_renderings(
+        &data,
+        VisionConfig {
+            recolor: true,
+            ..FRAMES
+        },
+    );
     for (i, (p, q)) in plain.demos.iter().zip(&colored.demos).enumerate() {
         assert_eq!(q[0].task, data.tasks[i / k]);
         assert!(q[0].pixels == p[0].pixels, "copy 0 as demonstrated");
@@ -693,20 +702,16 @@ fn recoloured_renderings_show_one_task_in_new_colours() {
 fn renderings_with_moved_distractors_keep_the_arm_the_goal_and_the_turn() {
     use envs::reach::{dist, OBS_DIM, TARGETS_AT};
     use imitate::policy::VISION_STATE;
-    use imitate::vision::{render, with_camera, Frames};
+    use imitate::vision::{render, with_camera};
     let data = Dataset::generate(&small_recipe(2), |_| {}).unwrap();
     let k = data.recipe.demos_per_task;
-    let vision = VisionConfig {
-        width: 80,
-        height: 64,
-        ..TINY_VISION
-    };
-    let plain = Frames::render(&data, &vision, 3, 5, || {}).unwrap();
-    let moved = VisionConfig {
-        distractors: true,
-        ..vision
-    };
-    let frames = Frames::render(&data, &moved, 3, 5, || {}).unwrap();
+    let (plain, frames) = three_renderings(
+        &data,
+        VisionConfig {
+            distractors: true,
+            ..FRAMES
+        },
+    );
     let slot = |o: &[f32], j: usize| [o[TARGETS_AT + 2 * j] as f64, o[TARGETS_AT + 2 * j + 1] as f64];
     for (i, (p, q)) in plain.demos.iter().zip(&frames.demos).enumerate() {
         let goal = data.tasks[i / k].goal;
