@@ -3,7 +3,7 @@
 //! of 40 held-out tasks × 10 trials (seed 2, never the reported test seed 1001).
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
-//! with `M` (loss multiplier), `CLIP`, `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `LSTM` (units; quick: 128), `MB`, `LR`,
+//! with `M` (loss multiplier), `CLIP`, `LEARN_LR` (0/1: MIL learns its step sizes), `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `LSTM` (units; quick: 128), `MB`, `LR`,
 //! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets; with `VISION=1` in the turned renderings), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
 //! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3), `EVAL` (1: score the checkpoint as saved, no training)
 //! and `VISION` (1: the vision preset's network, with
@@ -58,6 +58,7 @@ fn main() {
         inner_lr: a.get(4).map_or(0.01, |s| s.parse().expect("inner lr")),
         loss_multiplier: env("M", 10.0),
         inner_clip: env("CLIP", 10.0),
+        learn_inner_lr: env("LEARN_LR", 0.0) > 0.5,
         layer_norm: env("LN", 0.0) > 0.5,
         two_head: env("TWO", 0.0) > 0.5,
         inner_steps: env("STEPS", 1.0) as usize,

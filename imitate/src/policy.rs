@@ -85,6 +85,11 @@ pub struct PolicyConfig {
     pub inner_lr: f64,
     /// The inner gradient is clipped to ±this, element-wise.
     pub inner_clip: f64,
+    /// MIL learns its inner step size per adapted parameter entry (Meta-SGD; GBAC's ψ): each
+    /// entry's step is `inner_lr` times a meta-learned scale that starts at 1 (a scale, so that
+    /// the outer Adam moves every step size by the same relative amount).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub learn_inner_lr: bool,
     /// The behavioural-cloning loss is mean((m·a − m·â)²).
     pub loss_multiplier: f64,
     /// LSTM units of the recurrent baselines (thesis: 512).
@@ -153,6 +158,7 @@ impl Default for PolicyConfig {
             inner_steps: 1,
             inner_lr: 0.01,
             inner_clip: 10.0,
+            learn_inner_lr: false,
             loss_multiplier: 10.0,
             lstm_hidden: 512,
             context: 64,
@@ -251,14 +257,25 @@ impl Network {
             .collect()
     }
 
-    /// Parameters before the convolutions' (which come last): those MIL's inner step adapts.
-    pub fn n_before_conv(&self) -> usize {
+    /// The parameters MIL's inner step adapts, which come first.
+    fn n_adapted(&self) -> usize {
         let mil = self.method.is_mil();
         self.n_body()
             + usize::from(self.bias_transform() > 0)
             + 2 * usize::from(mil && self.config.two_head)
             + self.encoder().map_or(0, |l| 2 * l.layers + 2)
             + usize::from(self.method == Method::LstmAttention)
+    }
+
+    /// Whether the inner step's sizes are learned (MIL with `learn_inner_lr`).
+    fn learns_inner_lr(&self) -> bool {
+        self.method.is_mil() && self.config.learn_inner_lr
+    }
+
+    /// Parameters before the convolutions' (which come last): the adapted ones, then their
+    /// learned step-size scales if any.
+    pub fn n_before_conv(&self) -> usize {
+        self.n_adapted() * (1 + usize::from(self.learns_inner_lr()))
     }
 
     fn body_inputs(&self) -> usize {
@@ -314,6 +331,10 @@ impl Network {
         if self.method == Method::LstmAttention {
             out.push(("query.weight".into(), (self.feature_dim(), self.config.context)));
         }
+        if self.learns_inner_lr() {
+            let scales: Vec<_> = out.iter().map(|(n, s)| (format!("inner_lr.{n}"), *s)).collect();
+            out.extend(scales);
+        }
         let filters = self.vision().map_or(0, |v| v.filters);
         for (i, c) in self.convs().into_iter().enumerate() {
             out.push((format!("conv.{i}.weight"), (c.patch(), filters)));
@@ -322,14 +343,17 @@ impl Network {
         out
     }
 
-    /// Glorot weights, zero biases and bias transformation, the LSTM's own init.
+    /// Glorot weights, zero biases and bias transformation, the LSTM's own init, step-size
+    /// scales of 1.
     pub fn init<T: Float>(&self, rng: &mut impl Rng) -> Params<T> {
         let shapes = self.param_shapes();
         let mut values: Vec<Option<Tensor<T>>> = shapes
             .iter()
             .map(|(name, shape)| {
                 (!name.starts_with("encoder.")).then(|| {
-                    if name.ends_with("weight") {
+                    if name.starts_with("inner_lr.") {
+                        Tensor::ones(*shape)
+                    } else if name.ends_with("weight") {
                         dynamics::nn::glorot_uniform(rng, *shape)
                     } else {
                         Tensor::zeros(*shape)
@@ -499,7 +523,7 @@ impl Network {
                 self.body(p, &Var::concat(&[obs.clone(), c], Axis::Cols), inner)
             }
             Context::Memory(m) => {
-                let q = obs.matmul(&p[self.n_before_conv() - 1]);
+                let q = obs.matmul(&p[self.n_adapted() - 1]);
                 let scores = q
                     .matmul_t(m, false, true)
                     .mul_scalar(T::c(1.0 / (self.config.context as f64).sqrt()));
@@ -524,20 +548,26 @@ impl Network {
     }
 
     /// The parameters the policy acts with after seeing (prepared) `demos`: for MIL, `inner_steps`
-    /// clipped gradient steps on their loss (the gradient averaged over the demonstrations;
-    /// differentiable in `theta` with `create_graph`; a vision policy's convolutions stay); the
-    /// others act with `theta` itself.
+    /// clipped gradient steps on their loss (the gradient averaged over the demonstrations, each
+    /// entry's step scaled by its learned scale if `learn_inner_lr`; differentiable in `theta`
+    /// with `create_graph`; the scales and a vision policy's convolutions stay); the others act
+    /// with `theta` itself.
     pub fn adapt<T: Float>(&self, theta: &[Var<T>], demos: &[Demo<T>], create_graph: bool) -> Vec<Var<T>> {
         if !self.method.is_mil() {
             return theta.to_vec();
         }
         let (alpha, clip) = (T::c(self.config.inner_lr), T::c(self.config.inner_clip));
-        let n = self.n_before_conv();
+        let n = self.n_adapted();
+        let scales = self.learns_inner_lr().then(|| &theta[n..2 * n]);
         let mut phi = theta.to_vec();
         for _ in 0..self.config.inner_steps {
             let g = grad(&self.loss(&phi, &Context::None, demos, true), &phi[..n], create_graph);
-            for (p, g) in phi.iter_mut().zip(&g) {
-                *p = p.sub_scaled(&g.clip(-clip, clip), alpha);
+            for (i, (p, g)) in phi.iter_mut().zip(&g).enumerate() {
+                let step = match scales {
+                    Some(s) => g.clip(-clip, clip).mul(&s[i]),
+                    None => g.clip(-clip, clip),
+                };
+                *p = p.sub_scaled(&step, alpha);
             }
         }
         phi

@@ -65,6 +65,7 @@ fn tiny_with(method: Method, vision: Option<VisionConfig>) -> Network {
             inner_steps: 2,
             inner_lr: 0.3,
             inner_clip: 1e6,
+            learn_inner_lr: false,
             loss_multiplier: 1.5,
             lstm_hidden: 3,
             context: 2,
@@ -132,6 +133,46 @@ fn check_meta_gradient_of(net: &Network) {
 #[test]
 fn mil_meta_gradient_is_exact_second_order() {
     check_meta_gradient(Method::Mil);
+}
+
+#[test]
+fn mil_meta_gradient_with_learned_step_sizes_is_exact() {
+    let mut net = tiny(Method::Mil);
+    net.config.learn_inner_lr = true;
+    let names: Vec<String> = net.param_shapes().into_iter().map(|(n, _)| n).collect();
+    assert!(names.contains(&"inner_lr.bias_transform".to_string()), "{names:?}");
+    check_meta_gradient_of(&net);
+    // Scales of 1 are plain MIL's step; scales of 0 leave the policy unadapted.
+    let plain = tiny(Method::Mil);
+    let mut rng = StdRng::seed_from_u64(5);
+    let params = net.init::<f64>(&mut rng);
+    let (support, query) = ([demo(&mut rng)], demo(&mut rng));
+    let theta: Vec<Var<f64>> = params
+        .names
+        .iter()
+        .zip(&params.vars)
+        .filter(|(n, _)| !n.starts_with("inner_lr."))
+        .map(|(_, v)| v.clone())
+        .collect();
+    let learned = net.task_loss(&params.vars, &support, &query).item();
+    let expected = plain.task_loss(&theta, &support, &query).item();
+    assert!(
+        (learned - expected).abs() < 1e-12,
+        "scales of 1: {learned} against plain MIL's {expected}"
+    );
+    let zeroed: Vec<Tensor<f64>> = params
+        .names
+        .iter()
+        .zip(params.values())
+        .map(|(n, v)| if n.starts_with("inner_lr.") { v.map(|_| 0.0) } else { v })
+        .collect();
+    let unadapted = net.task_loss(&params.with_values(zeroed).vars, &support, &query).item();
+    let expected = plain.loss(&theta, &Context::None, &[query], false).item();
+    assert!(
+        (unadapted - expected).abs() < 1e-12,
+        "scales of 0: {unadapted} against the unadapted {expected}"
+    );
+    assert!((learned - unadapted).abs() > 1e-6, "the inner step changes the loss");
 }
 
 #[test]
