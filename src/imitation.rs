@@ -195,8 +195,14 @@ fn draw<DB: DrawingBackend>(
 ) -> Result<()> {
     area.fill(&WHITE).map_err(err)?;
     let (panels, legend) = area.split_horizontally(area.dim_in_pixel().0 - LEGEND_WIDTH);
-    let sizes = rows.iter().map(|r| r.dataset_size).filter(|&s| s > 0);
-    let (min_size, max_size) = (sizes.clone().min().unwrap_or(1) as f64, sizes.max().unwrap_or(1) as f64);
+    let mut sizes: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.dataset_size > 0)
+        .map(|r| r.dataset_size as f64)
+        .collect();
+    sizes.sort_by(f64::total_cmp);
+    sizes.dedup();
+    let (min_size, max_size) = (*sizes.first().unwrap_or(&1.0), *sizes.last().unwrap_or(&1.0));
     let random = rows.iter().find(|r| r.method == "random").map(|r| 100.0 * r.success);
     let methods: Vec<(&str, RGBColor)> = Method::ALL
         .iter()
@@ -210,7 +216,13 @@ fn draw<DB: DrawingBackend>(
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(50)
-            .build_cartesian_2d((min_size * 0.7..max_size * 1.4).log_scale(), 0.0..102.0)
+            // The x ticks are the dataset sizes themselves.
+            .build_cartesian_2d(
+                (min_size * 0.7..max_size * 1.4)
+                    .log_scale()
+                    .with_key_points(sizes.clone()),
+                0.0..102.0,
+            )
             .map_err(err)?;
         chart
             .configure_mesh()
