@@ -126,6 +126,88 @@ fn tabulate(
         .collect()
 }
 
+/// [`tabulate`], read from the cache file `path` if it holds the table of the same frames (the
+/// first `demos`, by a digest of their pixels) through the same convolutions (exactly), else
+/// computed now and saved there (a cache of other frames or convolutions is replaced). Every
+/// frozen method of an experiment at one dataset size reads the same pretrained convolutions,
+/// so they share one table, and a resumed run does not recompute it.
+fn tabulated(
+    network: &Network,
+    params: &Params<f32>,
+    frames: &Frames,
+    demos: usize,
+    path: &Path,
+    progress: &(impl Fn(Step) + Sync),
+) -> Result<Table, CheckpointError> {
+    let at = network.n_before_conv();
+    let convs = &network.param_shapes()[at..];
+    let renderings = frames.demos[..demos].iter().map(Vec::len).collect::<Vec<_>>();
+    let points = 2 * network.vision().expect("a vision network").filters;
+    let rows = renderings.iter().sum::<usize>() * 8 * T;
+    let mut shapes = convs.to_vec();
+    shapes.push(("table".into(), (rows, points)));
+    let digest = frames_digest(frames, demos);
+    if path.exists() {
+        let c = Checkpoint::<f32>::load(path)?;
+        let cached = (c.meta::<u64>("frames").ok() == Some(digest))
+            .then(|| c.params(&shapes, "").ok())
+            .flatten()
+            .filter(|p| p.values()[..convs.len()] == params.values()[at..]);
+        if let Some(p) = cached {
+            let table = p.values().pop().expect("the table");
+            let mut chunks = table.data().chunks_exact(T * points);
+            return Ok(renderings
+                .iter()
+                .map(|&n| {
+                    (0..n)
+                        .map(|_| {
+                            (0..8)
+                                .map(|_| Tensor::from_vec(chunks.next().expect("sized").to_vec(), (T, points)))
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect());
+        }
+    }
+    let table = tabulate(network, params, frames, demos, progress);
+    let flat: Vec<f32> = table
+        .iter()
+        .flatten()
+        .flatten()
+        .flat_map(|t| t.data().iter().copied())
+        .collect();
+    let mut named: Vec<(String, Tensor<f32>)> = convs
+        .iter()
+        .map(|(n, _)| n.clone())
+        .zip(params.values()[at..].to_vec())
+        .collect();
+    named.push(("table".into(), Tensor::from_vec(flat, (rows, points))));
+    Checkpoint::new(&Params::new(named))
+        .with_meta("frames", &digest)
+        .save(path)?;
+    Ok(table)
+}
+
+/// A digest of the first `demos` demonstrations' frames (their sizes and pixels). std's hasher:
+/// a new toolchain may change it, which only costs one recomputed table.
+fn frames_digest(frames: &Frames, demos: usize) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let per_demo: Vec<u64> = frames.demos[..demos]
+        .par_iter()
+        .map(|renderings| {
+            let mut h = std::hash::DefaultHasher::new();
+            for r in renderings {
+                r.pixels.hash(&mut h);
+            }
+            h.finish()
+        })
+        .collect();
+    let mut h = std::hash::DefaultHasher::new();
+    (frames.width, frames.height, per_demo).hash(&mut h);
+    h.finish()
+}
+
 /// A trained policy: its network, parameters and the observation normalizer of its data.
 #[derive(Clone, Debug)]
 pub struct Policy {
@@ -252,7 +334,8 @@ fn load_state(path: &Path) -> Result<(State, TrainConfig, Recipe), TrainError> {
 /// A vision policy reads `frames` (of `data`'s demonstrations, or a dataset it is a prefix of).
 /// A fresh vision run with `policy.vision.pretrain` first pretrains the convolutions (or reads
 /// them from `pose-TASKS.safetensors` beside `path`, [`pose::pretrained`]) and saves that as its
-/// first checkpoint.
+/// first checkpoint; frozen convolutions' feature points are cached in `table-TASKS.safetensors`
+/// beside it ([`tabulated`]).
 pub fn train(
     method: Method,
     config: &PolicyConfig,
@@ -325,7 +408,8 @@ pub fn train(
     let recolor = network.vision().is_some_and(|v| v.recolor);
     let table = match frames {
         Some(f) if frozen && state.iteration < train.iterations => {
-            tabulate(&network, &state.policy.params, f, data.demos.len(), &progress)
+            let cache = path.with_file_name(format!("table-{}.safetensors", data.tasks.len()));
+            tabulated(&network, &state.policy.params, f, data.demos.len(), &cache, &progress)?
         }
         _ => vec![],
     };

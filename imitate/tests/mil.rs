@@ -635,7 +635,7 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
             meta_batch: 3,
             ..TrainConfig::default()
         };
-        let (pose, meta) = (Mutex::new(vec![]), Mutex::new(vec![]));
+        let (pose, meta, tables) = (Mutex::new(vec![]), Mutex::new(vec![]), Mutex::new(0));
         // One folder per method: each pretrains (or reads the cache) on its own.
         std::fs::create_dir_all(dir.join(method.name())).unwrap();
         let path = dir
@@ -644,19 +644,34 @@ fn pretrained_convolutions_are_shared_and_frozen_ones_read_the_features_unfrozen
         let (policy, _) = train(method, &config, &t, &data, Some(&frames), &path, |s| match s {
             Step::Pose { loss, .. } => pose.lock().unwrap().push(loss),
             Step::Meta { loss, .. } => meta.lock().unwrap().push(loss),
-            Step::Table { .. } => {}
+            Step::Table { .. } => *tables.lock().unwrap() += 1,
         })
         .unwrap();
-        (policy, pose.into_inner().unwrap(), meta.into_inner().unwrap())
+        let tables = tables.into_inner().unwrap();
+        (policy, pose.into_inner().unwrap(), meta.into_inner().unwrap(), tables)
     };
     let run = |freeze, iterations, pretrain| run_method(Method::Mil, freeze, iterations, pretrain);
-    let (pretrained, pose, _) = run(true, 0, 5);
+    let (pretrained, pose, _, _) = run(true, 0, 5);
     assert_eq!(pose.len(), 5, "pretrained");
     // Every later run of this data and these settings reads the pretraining from its cache.
-    let (frozen, pose_frozen, meta_frozen) = run(true, 3, 5);
-    let (live, pose_live, meta_live) = run(false, 3, 5);
+    let (frozen, pose_frozen, meta_frozen, tabulated) = run(true, 3, 5);
+    let (live, pose_live, meta_live, _) = run(false, 3, 5);
     assert!(pose_frozen.is_empty() && pose_live.is_empty(), "read from the cache");
+    // A longer frozen run reads the feature points from the table made by the first one, and
+    // sees the same first meta-loss.
+    let (_, _, meta_cached, retabulated) = run(true, 4, 5);
+    assert_eq!((tabulated, retabulated), (data.demos.len(), 0), "the table is cached");
+    assert_eq!(
+        meta_cached[0], meta_frozen[0],
+        "the cached table holds the same feature points"
+    );
     assert_eq!(run(true, 0, 6).1.len(), 6, "other settings: pretrained again");
+    // Other convolutions (pretrained for 6 steps) are tabulated again.
+    assert_eq!(
+        run(true, 3, 6).3,
+        data.demos.len(),
+        "other convolutions: tabulated again"
+    );
     // The first meta-step sees the same draws through the same convolutions: from the table, or
     // computed from the (permuted) frames.
     assert!(
