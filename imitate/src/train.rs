@@ -149,12 +149,17 @@ fn tabulated(
     let digest = frames_digest(frames, demos);
     if path.exists() {
         let c = Checkpoint::<f32>::load(path)?;
+        let same_convs = |p: &Params<f32>| {
+            let theirs = p.vars[..convs.len()].iter().map(Var::value);
+            theirs.eq(params.vars[at..].iter().map(Var::value))
+        };
         let cached = (c.meta::<u64>("frames").ok() == Some(digest))
             .then(|| c.params(&shapes, "").ok())
             .flatten()
-            .filter(|p| p.values()[..convs.len()] == params.values()[at..]);
+            .filter(same_convs);
         if let Some(p) = cached {
-            let table = p.values().pop().expect("the table");
+            // Read in place: the table is hundreds of megabytes at the full recipe.
+            let table = p.vars.last().expect("the table").value();
             let mut chunks = table.data().chunks_exact(T * points);
             return Ok(renderings
                 .iter()
