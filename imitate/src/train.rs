@@ -185,7 +185,7 @@ fn tabulated(
     let mut named: Vec<(String, Tensor<f32>)> = convs
         .iter()
         .map(|(n, _)| n.clone())
-        .zip(params.values()[at..].to_vec())
+        .zip(params.vars[at..].iter().map(|v| v.value().clone()))
         .collect();
     named.push(("table".into(), Tensor::from_vec(flat, (rows, points))));
     Checkpoint::new(&Params::new(named))
