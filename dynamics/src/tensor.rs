@@ -142,25 +142,32 @@ impl<T: Float> Tensor<T> {
     }
 
     pub fn map(&self, f: impl Fn(T) -> T) -> Self {
-        Self::from_vec(self.data.iter().map(|&x| f(x)).collect(), self.shape())
+        // The loop in this body, not in `collect`, so that `f`'s captures are known not to alias
+        // the output and the loop vectorizes (through `collect` it ran scalar, reloading them).
+        let mut data = vec![T::zero(); self.data.len()];
+        for (y, &x) in data.iter_mut().zip(self.data.iter()) {
+            *y = f(x);
+        }
+        Self::from_vec(data, self.shape())
     }
 
     /// Element-wise `f(a, b)` with row/column/scalar broadcasting.
     pub fn zip(&self, other: &Self, f: impl Fn(T, T) -> T) -> Self {
+        // The loops write into a zeroed buffer in this body, as in `map`, so that they vectorize.
         if self.shape() == other.shape() {
-            let data = self
-                .data
-                .iter()
-                .zip(other.data.iter())
-                .map(|(&a, &b)| f(a, b))
-                .collect();
+            let mut data = vec![T::zero(); self.data.len()];
+            for ((y, &a), &b) in data.iter_mut().zip(self.data.iter()).zip(other.data.iter()) {
+                *y = f(a, b);
+            }
             return Self::from_vec(data, self.shape());
         }
         if other.rows == 1 && other.cols == self.cols && self.cols > 1 {
-            // A row broadcast over every row (a bias): row by row, so it vectorizes.
-            let mut data = Vec::with_capacity(self.data.len());
-            for row in self.data.chunks_exact(self.cols) {
-                data.extend(row.iter().zip(other.data.iter()).map(|(&a, &b)| f(a, b)));
+            // A row broadcast over every row (a bias): row by row.
+            let mut data = vec![T::zero(); self.data.len()];
+            for (out, row) in data.chunks_exact_mut(self.cols).zip(self.data.chunks_exact(self.cols)) {
+                for ((y, &a), &b) in out.iter_mut().zip(row).zip(other.data.iter()) {
+                    *y = f(a, b);
+                }
             }
             return Self::from_vec(data, self.shape());
         }
@@ -244,8 +251,18 @@ impl<T: Float> Tensor<T> {
             shape.0,
             shape.1
         );
-        let (sr, sc) = strides(self.shape());
-        Self::from_fn(shape, |r, c| self.data[r * sr + c * sc])
+        let data = match self.shape() {
+            (1, 1) => vec![self.data[0]; shape.0 * shape.1],
+            (1, _) => self.data.repeat(shape.0),
+            _ => {
+                let mut data = Vec::with_capacity(shape.0 * shape.1);
+                for &x in self.data.iter() {
+                    data.extend(std::iter::repeat_n(x, shape.1));
+                }
+                data
+            }
+        };
+        Self::from_vec(data, shape)
     }
 
     /// Rows or columns `start..end`.
@@ -363,5 +380,30 @@ mod tests {
             assert_eq!(s.get(0, c), (0..5).fold(0.0, |acc, r| acc + x.get(r, c)));
         }
         assert_eq!(x.sum_to((5, 1)).get(2, 0), x.get(2, 0) + x.get(2, 1) + x.get(2, 2));
+    }
+
+    /// `broadcast_to` repeats a scalar, a row and a column as the definition says.
+    #[test]
+    fn scalars_rows_and_columns_broadcast_element_by_element() {
+        let row = Tensor::<f64>::from_fn((1, 3), |_, c| c as f64 - 0.5);
+        let column = Tensor::<f64>::from_fn((4, 1), |r, _| r as f64 * 2.0 + 1.0);
+        let scalar = Tensor::<f64>::scalar(-3.25);
+        for (t, get) in [
+            (
+                &row,
+                &(|_: usize, c: usize| row.get(0, c)) as &dyn Fn(usize, usize) -> f64,
+            ),
+            (&column, &|r, _| column.get(r, 0)),
+            (&scalar, &|_, _| scalar.item()),
+        ] {
+            let b = t.broadcast_to((4, 3));
+            assert_eq!(b.shape(), (4, 3));
+            for r in 0..4 {
+                for c in 0..3 {
+                    assert_eq!(b.get(r, c), get(r, c), "{:?} at ({r}, {c})", t.shape());
+                }
+            }
+        }
+        assert_eq!(scalar.broadcast_to((1, 5)).to_vec(), vec![-3.25; 5]);
     }
 }
