@@ -388,19 +388,14 @@ mod tests {
         let row = Tensor::<f64>::from_fn((1, 3), |_, c| c as f64 - 0.5);
         let column = Tensor::<f64>::from_fn((4, 1), |r, _| r as f64 * 2.0 + 1.0);
         let scalar = Tensor::<f64>::scalar(-3.25);
-        for (t, get) in [
-            (
-                &row,
-                &(|_: usize, c: usize| row.get(0, c)) as &dyn Fn(usize, usize) -> f64,
-            ),
-            (&column, &|r, _| column.get(r, 0)),
-            (&scalar, &|_, _| scalar.item()),
-        ] {
+        for t in [&row, &column, &scalar] {
             let b = t.broadcast_to((4, 3));
             assert_eq!(b.shape(), (4, 3));
             for r in 0..4 {
                 for c in 0..3 {
-                    assert_eq!(b.get(r, c), get(r, c), "{:?} at ({r}, {c})", t.shape());
+                    // The definition: a size-1 dimension repeats its one index.
+                    let expected = t.get(if t.rows() == 1 { 0 } else { r }, if t.cols() == 1 { 0 } else { c });
+                    assert_eq!(b.get(r, c), expected, "{:?} at ({r}, {c})", t.shape());
                 }
             }
         }

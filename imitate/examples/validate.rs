@@ -13,17 +13,16 @@
 //! `runs/validate/` caches the datasets and the checkpoint (a longer run resumes a shorter one).
 
 use imitate::demos::{Dataset, Recipe};
-
-/// The allocator `limber` runs with, so that this harness's timings are the binary's: glibc's
-/// returns freed tensor buffers to the OS and faults them back in (a tenth of a MIL meta-step here).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 use imitate::domain::Split;
 use imitate::expert::ExpertConfig;
 use imitate::policy::{Method, PolicyConfig};
 use imitate::train::{train, Step, TrainConfig};
 use std::path::Path;
+
+/// The allocator `limber` runs with, so that this harness's timings are the binary's: glibc's
+/// returns freed tensor buffers to the OS and faults them back in (a tenth of a MIL meta-step here).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
