@@ -3,6 +3,7 @@
 
 use crate::runlog::{ErrorRow, Event};
 use anyhow::{anyhow, Result};
+use plotters::coord::combinators::BindKeyPoints;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -397,9 +398,42 @@ fn curve_panel<DB: DrawingBackend>(
         .x_label_area_size(36)
         .y_label_area_size(60);
     if log {
-        draw!(builder.build_cartesian_2d(x, (lo..hi).log_scale()).map_err(err)?)
+        let ticks = log_ticks(lo, hi);
+        draw!(builder
+            .build_cartesian_2d(x, (lo..hi).log_scale().with_key_points(ticks))
+            .map_err(err)?)
     } else {
         draw!(builder.build_cartesian_2d(x, lo..hi).map_err(err)?)
+    }
+}
+
+/// Ticks for a log axis over `lo..hi`: 1, 2 and 5 times each power of ten; every mantissa 1–9
+/// where that gives fewer than three, powers of ten alone where it gives more than a dozen.
+/// (plotters' own ticks crowd nine labels into the top of each decade, and give a range inside one
+/// decade a single label.)
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let ticks = |mantissas: &[f64]| {
+        let mut out = Vec::new();
+        let mut exp = lo.log10().floor() as i32;
+        while 10f64.powi(exp) <= hi {
+            for m in mantissas {
+                // Rounded to 12 significant digits so that labels print as `0.3`, not `0.30000000000000004`.
+                let v = format!("{:.11e}", m * 10f64.powi(exp)).parse::<f64>().unwrap_or(0.0);
+                if (lo..=hi).contains(&v) {
+                    out.push(v);
+                }
+            }
+            exp += 1;
+        }
+        out
+    };
+    let coarse = ticks(&[1.0, 2.0, 5.0]);
+    if coarse.len() < 3 {
+        ticks(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    } else if coarse.len() > 12 {
+        ticks(&[1.0])
+    } else {
+        coarse
     }
 }
 
@@ -475,4 +509,22 @@ pub fn write_learning_curve(dir: &Path, rows: &[adapt::train::IterationReport]) 
     std::fs::write(&written[0], csv)?;
     png_and_svg!(written[1], written[2], (900, 900), |a| learning_curve(&a, rows));
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_ticks;
+
+    #[test]
+    fn log_ticks_label_every_range_without_crowding() {
+        // The learning curve's error panel: 1-2-5 within each decade.
+        assert_eq!(log_ticks(0.0068, 0.25), vec![0.01, 0.02, 0.05, 0.1, 0.2]);
+        // A loss inside one decade gets every mantissa, including those below its first power of ten.
+        assert_eq!(
+            log_ticks(0.028, 0.17),
+            vec![0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.1]
+        );
+        // Many decades: powers of ten only.
+        assert_eq!(log_ticks(1e-6, 1.5), vec![1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1, 1.0]);
+    }
 }
