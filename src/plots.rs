@@ -120,7 +120,10 @@ fn over_time<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_max, (bottom..top).log_scale())
+        .build_cartesian_2d(
+            0.0..t_max,
+            (bottom..top).log_scale().with_key_points(log_ticks(bottom, top)),
+        )
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -407,7 +410,7 @@ fn curve_panel<DB: DrawingBackend>(
     }
 }
 
-/// Ticks for a log axis over `lo..hi`: 1, 2 and 5 times each power of ten; every mantissa 1–9
+/// Ticks for the log axes here over `lo..hi`: 1, 2 and 5 times each power of ten; every mantissa 1–9
 /// where that gives fewer than three, powers of ten alone where it gives more than a dozen.
 /// (plotters' own ticks crowd nine labels into the top of each decade, and give a range inside one
 /// decade a single label.)
@@ -417,8 +420,12 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
         let mut exp = lo.log10().floor() as i32;
         while 10f64.powi(exp) <= hi {
             for m in mantissas {
-                // Rounded to 12 significant digits so that labels print as `0.3`, not `0.30000000000000004`.
-                let v = format!("{:.11e}", m * 10f64.powi(exp)).parse::<f64>().unwrap_or(0.0);
+                // Dividing by an exact power of ten rounds once, so labels print as `0.3`, not `0.30000000000000004`.
+                let v = if exp < 0 {
+                    m / 10f64.powi(-exp)
+                } else {
+                    m * 10f64.powi(exp)
+                };
                 if (lo..=hi).contains(&v) {
                     out.push(v);
                 }
