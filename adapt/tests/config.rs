@@ -43,11 +43,13 @@ fn standard_resolves_the_thesis_values_per_env() {
     );
     context.set("rule.kind", "mb", "test").unwrap();
     assert_eq!(context.rule.context, 0);
-    // The cheetah's 4-step loss is GBAC's; RBAC reads the loss from its own table and MB never.
+    // The cheetah's 4-step loss is GBAC's and RBAC's, not the ant's; a rule's own table overrides
+    // the env's; MB never carries it.
     let mut rbac = cheetah.clone();
     assert_eq!(rbac.rule.loss_steps, 4);
     rbac.set("rule.kind", "rbac", "test").unwrap();
-    assert_eq!(rbac.rule.loss_steps, 0);
+    assert_eq!(rbac.rule.loss_steps, 4);
+    assert_eq!(rbac.for_env(EnvKind::Ant, "test").unwrap().rule.loss_steps, 0);
     rbac.set("per_rule.rbac.rule.loss_steps", 8i64, "test").unwrap();
     assert_eq!(rbac.rule.loss_steps, 8);
     rbac.set("rule.kind", "mb", "test").unwrap();
