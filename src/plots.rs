@@ -362,6 +362,17 @@ fn curve_panel<DB: DrawingBackend>(
         (lo - pad, hi + pad)
     };
     let x = 0.0..(n - 1) as f64;
+    // Linear labels with as many decimals as the range needs ("500", not "500.0"); log ticks are
+    // round numbers already.
+    let decimals = match hi - lo {
+        span if span >= 20.0 => 0,
+        span if span >= 2.0 => 1,
+        _ => 3,
+    };
+    let y_label = move |v: &f64| match log {
+        true => format!("{v}"),
+        false => format!("{v:.decimals$}"),
+    };
     macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart;
@@ -371,7 +382,10 @@ fn curve_panel<DB: DrawingBackend>(
                 // Iterations are whole numbers: one label each, up to a dozen.
                 .x_labels(n.min(12))
                 .x_label_formatter(&|v| format!("{v:.0}"))
+                // A few light lines between labels, not ten between whole iterations.
+                .max_light_lines(2)
                 .y_desc(y_desc)
+                .y_label_formatter(&y_label)
                 .label_style(("sans-serif", 13))
                 .draw()
                 .map_err(err)?;
