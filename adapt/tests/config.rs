@@ -26,6 +26,10 @@ fn standard_resolves_the_thesis_values_per_env() {
     let slope = arm.for_env(EnvKind::CheetahSlope, "test").unwrap();
     assert_eq!((slope.rule.alpha, slope.train.k, slope.train.steps), (0.01, 16, 1000));
     assert_eq!(slope.model.blind, ["com:torso:x"]);
+    // The cheetah's 4-step loss holds on the pier, not on the slopes, and not its recency weight.
+    let pier = arm.for_env(EnvKind::CheetahPier, "test").unwrap();
+    assert_eq!((pier.rule.loss_steps, slope.rule.loss_steps), (4, 0));
+    assert_eq!(pier.train.recent_weight, slope.train.recent_weight);
     // GBAC's prior term on the ant and the arm only; no other rule carries it.
     assert_eq!(
         (cheetah.rule.prior_weight, ant.rule.prior_weight, arm.rule.prior_weight),
