@@ -372,6 +372,7 @@ fn the_training_distribution_task_files_are_the_envs_training_distributions() {
         ("ant-training.toml", EnvKind::Ant),
         ("arm-training.toml", EnvKind::Arm),
         ("pier-training.toml", EnvKind::CheetahPier),
+        ("slope-training.toml", EnvKind::CheetahSlope),
     ] {
         let task = envs::Task::load(&dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(task.env, kind, "{file}");
