@@ -127,32 +127,10 @@ impl<T: Float> Op<T> {
         }
     }
 
+    /// The inputs as owned handles, for `Node`'s iterative drop: the op itself is dropped here, so
+    /// each returned handle is the last one to its node unless the graph shares it.
     pub(crate) fn into_inputs(self) -> Vec<Var<T>> {
-        use Op::*;
-        match self {
-            Add(a, b) | Sub(a, b) | Mul(a, b) | Div(a, b) | MatMul(a, b, ..) | SubScaled(a, b, _) => vec![a, b],
-            Neg(a)
-            | AddScalar(a)
-            | MulScalar(a, _)
-            | PowScalar(a, _)
-            | Transpose(a)
-            | Exp(a)
-            | Log(a)
-            | Sqrt(a)
-            | Square(a)
-            | Relu(a)
-            | Tanh(a)
-            | Sigmoid(a)
-            | Abs(a)
-            | Clip(a, ..)
-            | SumTo(a)
-            | BroadcastTo(a)
-            | Slice(a, ..)
-            | Gather(a, _)
-            | Reshape(a)
-            | Scatter(a, _) => vec![a],
-            Concat(parts, _) => parts,
-        }
+        self.inputs().into_iter().cloned().collect()
     }
 
     /// The gradient contribution to each input that needs one, given `g` = ∂L/∂out.
