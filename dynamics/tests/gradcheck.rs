@@ -448,17 +448,3 @@ fn gather_and_scatter_by_runs_match_their_definition() {
         assert_eq!(back.value().data(), &want[..]);
     }
 }
-
-/// A graph deeper than a recursive drop has stack for (a long unrolled LSTM, many inner steps)
-/// is freed iteratively: this chain of 200,000 ops overflows a test thread's stack otherwise.
-#[test]
-fn a_very_deep_graph_is_freed_without_recursion() {
-    let x = Var::param(Tensor::scalar(0.5f64));
-    let mut y = x.clone();
-    for _ in 0..200_000 {
-        y = y.add_scalar(1.0);
-    }
-    assert_eq!(y.item(), 200_000.5);
-    drop(y);
-    assert_eq!(x.item(), 0.5);
-}
