@@ -30,6 +30,10 @@ fn standard_resolves_the_thesis_values_per_env() {
     let pier = arm.for_env(EnvKind::CheetahPier, "test").unwrap();
     assert_eq!((pier.rule.loss_steps, slope.rule.loss_steps), (4, 0));
     assert_eq!(pier.train.recent_weight, slope.train.recent_weight);
+    assert_ne!(
+        pier.train.recent_weight, cheetah.train.recent_weight,
+        "per_env.cheetah is the cheetah's alone"
+    );
     // GBAC's prior term on the ant and the arm only; no other rule carries it.
     assert_eq!(
         (cheetah.rule.prior_weight, ant.rule.prior_weight, arm.rule.prior_weight),
