@@ -5,7 +5,7 @@
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
 //! with `M` (loss multiplier), `CLIP`, `LEARN_LR` (0/1: MIL learns its step sizes), `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `LSTM` (units; quick: 128), `MB`, `LR`,
 //! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets; with `VISION=1` in the turned renderings), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
-//! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3), `EVAL` (1: score the checkpoint as saved, no training)
+//! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3), `EVAL` (1: score the checkpoint as saved, no training), `VIEWS` (MIL adapts on each demonstration in that many of the arena's 8 symmetries)
 //! and `VISION` (1: the vision preset's network, with
 //! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1, `LAYERS` convolutions of `FILTERS`, the last of stride `LAST_STRIDE`; frames rendered
 //! at start) in the
@@ -152,10 +152,18 @@ fn main() {
     );
 }
 
-/// Prints the one- and five-shot success counts of `policy` on `data` (10 trials a task).
+/// Prints the one- and five-shot success counts of `policy` on `data` (10 trials a task), and
+/// how the misses split: nearest another target (the demonstration misread) or the goal (missed it).
 fn score(policy: &imitate::train::Policy, data: &Dataset, frames: Option<&imitate::vision::Frames>, name: &str) {
     for shots in [1, 5] {
-        let hits = imitate::eval::success(policy, data, frames, shots, 10, 0).unwrap();
-        println!("{name}: {shots}-shot {hits}/{}", data.tasks.len() * 10);
+        let views = std::env::var("VIEWS").map_or(1, |v| v.parse().expect("a number of views"));
+        let ends = imitate::eval::outcomes(policy, data, frames, shots, views, 10, 0).unwrap();
+        let hits = ends.iter().filter(|o| o.reached).count();
+        let wrong = ends.iter().filter(|o| !o.reached && !o.nearest_is_goal).count();
+        println!(
+            "{name}: {shots}-shot {hits}/{} (misses: {wrong} nearest another target, {} nearest the goal)",
+            ends.len(),
+            ends.len() - hits - wrong
+        );
     }
 }

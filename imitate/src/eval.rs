@@ -4,7 +4,7 @@
 //! last 10.
 
 use crate::demos::Dataset;
-use crate::policy::Context;
+use crate::policy::{Context, Demo};
 use crate::train::Policy;
 use crate::vision::{self, Frames};
 use dynamics::{no_grad, Tensor, Var};
@@ -14,6 +14,7 @@ use envs::render::RenderError;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
+use std::f64::consts::FRAC_PI_2;
 
 /// The scene of trial `trial` of test task `task` (never a demonstration's scene: demonstrations
 /// are drawn from the dataset's own seed).
@@ -48,24 +49,88 @@ pub enum EvalError {
     Frames(#[from] crate::train::TrainError),
 }
 
+/// How one trial ended, judged on the steps the success test looks at (the last 10).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome {
+    /// Within the success radius of the goal at one of those steps.
+    pub reached: bool,
+    /// The goal is the target the fingertip came nearest to in them (a miss nearest another
+    /// target is a misread demonstration, a miss nearest the goal an imprecise reach).
+    pub nearest_is_goal: bool,
+}
+
+impl Outcome {
+    fn of(tips: &[[f64; 2]], layout: &Layout, goal: usize) -> Self {
+        let window = &tips[tips.len().saturating_sub(reach::SUCCESS_WINDOW)..];
+        let closest = |target| {
+            window
+                .iter()
+                .map(|&p| reach::dist(p, target))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let d: Vec<f64> = layout.targets.iter().map(|&t| closest(t)).collect();
+        Self {
+            reached: reach::reached(tips, layout.targets[goal]),
+            nearest_is_goal: d.iter().all(|&x| x >= d[goal]),
+        }
+    }
+}
+
+/// The arena's symmetries: quarter turns about the shoulder, each also mirrored.
+pub const SYMMETRIES: usize = 8;
+
+/// Demonstration `i` of `test` in symmetry `v` of the arena (0: as demonstrated; then mirrored,
+/// a quarter turn, a quarter turn mirrored, …) as `policy` reads it: an exact demonstration of
+/// the same task in the turned scene, a vision policy's frames permuted to match.
+pub fn view(policy: &Policy, test: &Dataset, frames: Option<&Frames>, i: usize, v: usize) -> Demo {
+    let (turns, mirror) = (v / 2, v % 2 == 1);
+    match frames {
+        None => policy.demo(&test.demos[i].transformed(turns as f64 * FRAC_PI_2, mirror), None),
+        Some(f) => {
+            let r = &f.demos[i][0];
+            let pixels = vision::symmetry(&r.pixels, f.width, f.height, turns, mirror);
+            policy.demo(&r.scene(turns, mirror), Some(&pixels))
+        }
+    }
+}
+
 /// Successes of `policy` over `trials` trials of each test task, given `shots` demonstrations
-/// (a vision policy: their `frames`, and every trial step rendered as it goes).
+/// (a vision policy: their `frames`, and every trial step rendered as it goes). A MIL policy
+/// adapts on each demonstration in the first `views` of the arena's [`SYMMETRIES`] (its inner
+/// gradient averaged over them, as k-shot averages it over demonstrations); the baselines read
+/// each demonstration once.
 pub fn success(
     policy: &Policy,
     test: &Dataset,
     frames: Option<&Frames>,
     shots: usize,
+    views: usize,
     trials: usize,
     seed: u64,
 ) -> Result<usize, EvalError> {
+    let ends = outcomes(policy, test, frames, shots, views, trials, seed)?;
+    Ok(ends.iter().filter(|o| o.reached).count())
+}
+
+/// Every trial's outcome, task by task (`trials` per task), as [`success`] runs them.
+pub fn outcomes(
+    policy: &Policy,
+    test: &Dataset,
+    frames: Option<&Frames>,
+    shots: usize,
+    views: usize,
+    trials: usize,
+    seed: u64,
+) -> Result<Vec<Outcome>, EvalError> {
     let net = &policy.network;
     let frames = crate::train::check_frames(net, frames, "the test frames")?;
     let k = test.recipe.demos_per_task;
-    let per_task: Vec<Result<usize, EvalError>> = (0..test.tasks.len())
+    let per_task: Vec<Result<Vec<Outcome>, EvalError>> = (0..test.tasks.len())
         .into_par_iter()
         .map(|t| {
+            let views = if net.method.is_mil() { views } else { 1 };
             let demos: Vec<_> = (t * k..t * k + shots)
-                .map(|i| policy.demo(&test.demos[i], frames.map(|f| &f.demos[i][0].pixels[..])))
+                .flat_map(|i| (0..views).map(move |v| view(policy, test, frames, i, v)))
                 .collect();
             let theta = &policy.params.vars;
             let prepared = net.prepare(theta, &demos);
@@ -73,7 +138,7 @@ pub fn success(
             let _g = no_grad();
             let context: Context = net.context(&phi, &prepared);
             let mut env = Reach::new()?;
-            let mut hits = 0;
+            let mut ends = Vec::with_capacity(trials);
             for trial in 0..trials {
                 let layout = trial_layout(seed, test, t, trial);
                 let tips = rollout(&mut env, &layout, |o| {
@@ -91,12 +156,12 @@ pub fn success(
                     let a = net.act(&phi, &net.observe(&phi, &x, image.as_ref()), &context);
                     Ok::<_, EvalError>([a.value().get(0, 0) as f64, a.value().get(0, 1) as f64])
                 })?;
-                hits += usize::from(reach::reached(&tips, layout.targets[test.tasks[t].goal]));
+                ends.push(Outcome::of(&tips, &layout, test.tasks[t].goal));
             }
-            Ok(hits)
+            Ok(ends)
         })
         .collect();
-    per_task.into_iter().sum()
+    Ok(per_task.into_iter().collect::<Result<Vec<_>, _>>()?.concat())
 }
 
 /// The floor: uniformly random torques, on the same trials.

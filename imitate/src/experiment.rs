@@ -39,6 +39,18 @@ pub struct EvalConfig {
     /// Trials per test task.
     pub trials: usize,
     pub seed: u64,
+    /// MIL adapts on each given demonstration in this many of the arena's eight symmetries
+    /// ([`crate::eval::success`]; 1: as given). The baselines read it once.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub views: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -103,7 +115,7 @@ impl ImitateConfig {
                 && v.renderings >= 1
         });
         let attention = c.eval.methods.contains(&Method::LstmAttention);
-        let checks: [(&str, bool); 10] = [
+        let checks: [(&str, bool); 11] = [
             (
                 "policy.vision: width and height must be at least 8, the other sizes at least 1",
                 vision_ok,
@@ -117,6 +129,10 @@ impl ImitateConfig {
             ("train.iterations must be at least 1", c.train.iterations >= 1),
             ("train.meta_batch must be at least 1", c.train.meta_batch >= 1),
             ("eval.trials must be at least 1", c.eval.trials >= 1),
+            (
+                "eval.views must be between 1 and 8 (the arena's symmetries)",
+                (1..=crate::eval::SYMMETRIES).contains(&c.eval.views),
+            ),
             (
                 "every eval.sizes entry must be between 1 and data.train_tasks",
                 !c.eval.sizes.is_empty() && c.eval.sizes.iter().all(|&s| s >= 1 && s <= c.data.train_tasks),
@@ -348,8 +364,15 @@ impl Experiment {
                             policy = Some(self.train(method, size, &train_data, train_frames.as_ref(), progress)?);
                         }
                         let p = policy.as_ref().expect("trained");
-                        let hits =
-                            crate::eval::success(p, &test, test_frames.as_ref(), shots, c.eval.trials, c.eval.seed)?;
+                        let hits = crate::eval::success(
+                            p,
+                            &test,
+                            test_frames.as_ref(),
+                            shots,
+                            c.eval.views,
+                            c.eval.trials,
+                            c.eval.seed,
+                        )?;
                         Ok(Row {
                             method: method.name().into(),
                             shots,
@@ -403,6 +426,9 @@ mod tests {
         let bad = QUICK.replace("shots = [1, 5]", "shots = [1, 9]");
         let e = ImitateConfig::from_toml(&bad, "my.toml").unwrap_err().to_string();
         assert!(e.starts_with("my.toml: ") && e.contains("eval.shots"), "{e}");
+        let bad = QUICK.replace("views = 8", "views = 9");
+        let e = ImitateConfig::from_toml(&bad, "my.toml").unwrap_err().to_string();
+        assert!(e.starts_with("my.toml: ") && e.contains("eval.views"), "{e}");
         let bad = QUICK.replace("meta_batch", "metabatch");
         let e = ImitateConfig::from_toml(&bad, "my.toml").unwrap_err().to_string();
         assert!(e.contains("metabatch"), "{e}");

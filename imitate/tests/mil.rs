@@ -800,3 +800,73 @@ fn renderings_with_moved_distractors_keep_the_arm_the_goal_and_the_turn() {
         }
     }
 }
+
+#[test]
+fn a_demonstrations_views_are_its_turned_scene_in_state_and_frames_alike() {
+    use envs::reach::{OBS_DIM, T};
+    use imitate::eval::{view, SYMMETRIES};
+    use imitate::train::Policy;
+    use imitate::vision::{render, to_unit, with_camera, Frames};
+    use std::f64::consts::FRAC_PI_2;
+    let data = Dataset::generate(&small_recipe(1), |_| {}).unwrap();
+    let frames = Frames::render(&data, &FRAMES, 1, 5, || {}).unwrap();
+    let obs: Vec<f32> = data.demos.iter().flat_map(|d| d.obs.clone()).collect();
+    let network = Network::new(
+        Method::Mil,
+        &PolicyConfig {
+            vision: Some(FRAMES),
+            ..PolicyConfig::default()
+        },
+    );
+    let policy = Policy {
+        params: network.init(&mut StdRng::seed_from_u64(1)),
+        network,
+        normalizer: dynamics::Normalizer::fit(&Tensor::from_vec(obs.clone(), (obs.len() / OBS_DIM, OBS_DIM))),
+    };
+    let (w, h) = (FRAMES.width, FRAMES.height);
+    let mut seen = Vec::new();
+    for v in 0..SYMMETRIES {
+        // The documented order: as demonstrated, mirrored, a quarter turn, a quarter turn mirrored, ...
+        let turned = data.demos[0].transformed((v / 2) as f64 * FRAC_PI_2, v % 2 == 1);
+        let expected = policy.demo(&turned, None);
+        let got = view(&policy, &data, Some(&frames), 0, v);
+        assert_eq!(
+            got.obs.value().to_vec(),
+            expected.obs.value().to_vec(),
+            "view {v}: the arm"
+        );
+        assert_eq!(
+            got.actions.value().to_vec(),
+            expected.actions.value().to_vec(),
+            "view {v}: the actions"
+        );
+        // Its frames are what MuJoCo draws for the turned demonstration (all but a few edge pixels).
+        let drawn = to_unit(&with_camera(w, h, |cam| render(cam, &data.tasks[0], &turned)).unwrap());
+        let images = got.images.as_ref().expect("frames").value().to_vec();
+        assert_eq!(images.len(), T * w * h * 3);
+        let off = images
+            .iter()
+            .zip(&drawn)
+            .filter(|(a, b)| (*a - *b).abs() > 40.0 / 255.0)
+            .count();
+        assert!(
+            off * 100 < images.len(),
+            "view {v}: {off} of {} values differ",
+            images.len()
+        );
+        seen.push(images);
+    }
+    for (a, b) in seen.iter().zip(&seen[1..]) {
+        assert!(a != b, "eight different views");
+    }
+    // A state policy's views are the turned demonstration too.
+    let state = Policy {
+        network: Network::new(Method::Mil, &PolicyConfig::default()),
+        ..policy.clone()
+    };
+    let turned = data.demos[0].transformed(3.0 * FRAC_PI_2, true);
+    assert_eq!(
+        view(&state, &data, None, 0, 7).obs.value().to_vec(),
+        state.demo(&turned, None).obs.value().to_vec()
+    );
+}
