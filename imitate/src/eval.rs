@@ -94,25 +94,11 @@ pub fn view(policy: &Policy, test: &Dataset, frames: Option<&Frames>, i: usize, 
     }
 }
 
-/// Successes of `policy` over `trials` trials of each test task, given `shots` demonstrations
-/// (a vision policy: their `frames`, and every trial step rendered as it goes). A MIL policy
-/// adapts on each demonstration in the first `views` of the arena's [`SYMMETRIES`] (its inner
-/// gradient averaged over them, as k-shot averages it over demonstrations); the baselines read
-/// each demonstration once.
-pub fn success(
-    policy: &Policy,
-    test: &Dataset,
-    frames: Option<&Frames>,
-    shots: usize,
-    views: usize,
-    trials: usize,
-    seed: u64,
-) -> Result<usize, EvalError> {
-    let ends = outcomes(policy, test, frames, shots, views, trials, seed)?;
-    Ok(ends.iter().filter(|o| o.reached).count())
-}
-
-/// Every trial's outcome, task by task (`trials` per task), as [`success`] runs them.
+/// How each of `trials` trials of every test task ends (task by task) for `policy`, given
+/// `shots` demonstrations (a vision policy: their `frames`, and every trial step rendered as it
+/// goes). A MIL policy adapts on each demonstration in the first `views` of the arena's
+/// [`SYMMETRIES`] (its inner gradient averaged over them, as k-shot averages it over
+/// demonstrations); the baselines read each demonstration once.
 pub fn outcomes(
     policy: &Policy,
     test: &Dataset,

@@ -40,7 +40,7 @@ pub struct EvalConfig {
     pub trials: usize,
     pub seed: u64,
     /// MIL adapts on each given demonstration in this many of the arena's eight symmetries
-    /// ([`crate::eval::success`]; 1: as given). The baselines read it once.
+    /// ([`crate::eval::outcomes`]; 1: as given). The baselines read it once.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub views: usize,
 }
@@ -364,7 +364,7 @@ impl Experiment {
                             policy = Some(self.train(method, size, &train_data, train_frames.as_ref(), progress)?);
                         }
                         let p = policy.as_ref().expect("trained");
-                        let hits = crate::eval::success(
+                        let ends = crate::eval::outcomes(
                             p,
                             &test,
                             test_frames.as_ref(),
@@ -373,6 +373,7 @@ impl Experiment {
                             c.eval.trials,
                             c.eval.seed,
                         )?;
+                        let hits = ends.iter().filter(|o| o.reached).count();
                         Ok(Row {
                             method: method.name().into(),
                             shots,
