@@ -155,8 +155,8 @@ fn main() {
 /// Prints the one- and five-shot success counts of `policy` on `data` (10 trials a task), and
 /// how the misses split: nearest another target (the demonstration misread) or the goal (missed it).
 fn score(policy: &imitate::train::Policy, data: &Dataset, frames: Option<&imitate::vision::Frames>, name: &str) {
+    let views = std::env::var("VIEWS").map_or(1, |v| v.parse().expect("a number of views"));
     for shots in [1, 5] {
-        let views = std::env::var("VIEWS").map_or(1, |v| v.parse().expect("a number of views"));
         let ends = imitate::eval::outcomes(policy, data, frames, shots, views, 10, 0).unwrap();
         let hits = ends.iter().filter(|o| o.reached).count();
         let wrong = ends.iter().filter(|o| !o.reached && !o.nearest_is_goal).count();

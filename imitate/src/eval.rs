@@ -111,10 +111,10 @@ pub fn outcomes(
     let net = &policy.network;
     let frames = crate::train::check_frames(net, frames, "the test frames")?;
     let k = test.recipe.demos_per_task;
+    let views = if net.method.is_mil() { views } else { 1 };
     let per_task: Vec<Result<Vec<Outcome>, EvalError>> = (0..test.tasks.len())
         .into_par_iter()
         .map(|t| {
-            let views = if net.method.is_mil() { views } else { 1 };
             let demos: Vec<_> = (t * k..t * k + shots)
                 .flat_map(|i| (0..views).map(move |v| view(policy, test, frames, i, v)))
                 .collect();

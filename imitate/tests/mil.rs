@@ -811,6 +811,7 @@ fn a_demonstrations_views_are_its_turned_scene_in_state_and_frames_alike() {
     let data = Dataset::generate(&small_recipe(1), |_| {}).unwrap();
     let frames = Frames::render(&data, &FRAMES, 1, 5, || {}).unwrap();
     let obs: Vec<f32> = data.demos.iter().flat_map(|d| d.obs.clone()).collect();
+    let rows = obs.len() / OBS_DIM;
     let network = Network::new(
         Method::Mil,
         &PolicyConfig {
@@ -821,7 +822,7 @@ fn a_demonstrations_views_are_its_turned_scene_in_state_and_frames_alike() {
     let policy = Policy {
         params: network.init(&mut StdRng::seed_from_u64(1)),
         network,
-        normalizer: dynamics::Normalizer::fit(&Tensor::from_vec(obs.clone(), (obs.len() / OBS_DIM, OBS_DIM))),
+        normalizer: dynamics::Normalizer::fit(&Tensor::from_vec(obs, (rows, OBS_DIM))),
     };
     let (w, h) = (FRAMES.width, FRAMES.height);
     let mut seen = Vec::new();
