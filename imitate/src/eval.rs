@@ -4,10 +4,11 @@
 //! last 10.
 
 use crate::demos::Dataset;
+use crate::expert::transform_observation;
 use crate::policy::{Context, Demo};
 use crate::train::Policy;
 use crate::vision::{self, Frames};
-use dynamics::{no_grad, Tensor, Var};
+use dynamics::{no_grad, Axis, Tensor, Var};
 use envs::mujoco::MujocoError;
 use envs::reach::{self, Layout, Reach, OBS_DIM, T};
 use envs::render::RenderError;
@@ -94,11 +95,45 @@ pub fn view(policy: &Policy, test: &Dataset, frames: Option<&Frames>, i: usize, 
     }
 }
 
+/// The observation `row` (and its frame's pixels, width × height) turned into each of the first
+/// `views` of the arena's [`SYMMETRIES`], in [`view`]'s order: views × OBS_DIM rows, and
+/// views × frame pixels in unit range.
+pub fn turned_views(row: &[f32], frame: Option<(&[u8], usize, usize)>, views: usize) -> (Vec<f32>, Option<Vec<f32>>) {
+    let mut rows = Vec::with_capacity(views * OBS_DIM);
+    let mut pixels = frame.map(|(p, ..)| Vec::with_capacity(views * p.len()));
+    for v in 0..views {
+        let (turns, mirror) = (v / 2, v % 2 == 1);
+        let mut r = row.to_vec();
+        transform_observation(&mut r, turns as f64 * FRAC_PI_2, mirror);
+        rows.extend(r);
+        if let (Some(out), Some((p, width, height))) = (pixels.as_mut(), frame) {
+            out.extend(vision::to_unit(&vision::symmetry(p, width, height, turns, mirror)));
+        }
+    }
+    (rows, pixels)
+}
+
+/// The torques for the scene of those a policy chose in each of [`turned_views`] (one row
+/// each): turned back (a mirror flips both joints' torques, a turn neither) and averaged.
+pub fn torques_back(actions: &Tensor<f32>) -> [f64; 2] {
+    let views = actions.shape().0;
+    let mut out = [0.0; 2];
+    for v in 0..views {
+        let m = if v % 2 == 1 { -1.0 } else { 1.0 };
+        for (j, o) in out.iter_mut().enumerate() {
+            *o += m * actions.get(v, j) as f64 / views as f64;
+        }
+    }
+    out
+}
+
 /// How each of `trials` trials of every test task ends (task by task) for `policy`, given
 /// `shots` demonstrations (a vision policy: their `frames`, and every trial step rendered as it
-/// goes). A MIL policy adapts on each demonstration in the first `views` of the arena's
-/// [`SYMMETRIES`] (its inner gradient averaged over them, as k-shot averages it over
-/// demonstrations); the baselines read each demonstration once.
+/// goes), read and acted on in the first `views` of the arena's [`SYMMETRIES`]: at every step
+/// the policy acts on the observation (and frame) turned into each view, and the torques, turned
+/// back, are averaged. A MIL policy adapts once, its inner gradient averaged over every
+/// demonstration in every view (as k-shot averages it over demonstrations); a baseline reads the
+/// demonstrations in each view for its action in that view.
 pub fn outcomes(
     policy: &Policy,
     test: &Dataset,
@@ -111,18 +146,24 @@ pub fn outcomes(
     let net = &policy.network;
     let frames = crate::train::check_frames(net, frames, "the test frames")?;
     let k = test.recipe.demos_per_task;
-    let views = if net.method.is_mil() { views } else { 1 };
     let per_task: Vec<Result<Vec<Outcome>, EvalError>> = (0..test.tasks.len())
         .into_par_iter()
         .map(|t| {
-            let demos: Vec<_> = (t * k..t * k + shots)
-                .flat_map(|i| (0..views).map(move |v| view(policy, test, frames, i, v)))
-                .collect();
             let theta = &policy.params.vars;
-            let prepared = net.prepare(theta, &demos);
-            let phi = net.adapt(theta, &prepared, false);
+            let read = |vs: std::ops::Range<usize>| {
+                let demos: Vec<_> = (t * k..t * k + shots)
+                    .flat_map(|i| vs.clone().map(move |v| view(policy, test, frames, i, v)))
+                    .collect();
+                net.prepare(theta, &demos)
+            };
+            let phi = net.adapt(theta, &read(0..views), false);
             let _g = no_grad();
-            let context: Context = net.context(&phi, &prepared);
+            // One context for all views (MIL's is none), or each view's own.
+            let contexts: Vec<Context> = if net.method.is_mil() {
+                vec![Context::None]
+            } else {
+                (0..views).map(|v| net.context(&phi, &read(v..v + 1))).collect()
+            };
             let mut env = Reach::new()?;
             let mut ends = Vec::with_capacity(trials);
             for trial in 0..trials {
@@ -130,17 +171,26 @@ pub fn outcomes(
                 let tips = rollout(&mut env, &layout, |o| {
                     let row: Vec<f32> = o.iter().map(|&v| v as f32).collect();
                     // A vision policy sees this step's frame, drawn from the observation.
-                    let image = match frames {
-                        Some(f) => {
-                            let p =
-                                vision::with_camera(f.width, f.height, |cam| vision::frame(cam, &test.tasks[t], &row))?;
-                            Some(Var::constant(Tensor::from_vec(vision::to_unit(&p), (1, f.frame_len()))))
-                        }
-                        None => None,
+                    let frame = frames
+                        .map(|f| vision::with_camera(f.width, f.height, |cam| vision::frame(cam, &test.tasks[t], &row)))
+                        .transpose()?;
+                    let (rows, pixels) = turned_views(
+                        &row,
+                        frame.as_deref().zip(frames).map(|(p, f)| (p, f.width, f.height)),
+                        views,
+                    );
+                    let image = pixels
+                        .zip(frames)
+                        .map(|(p, f)| Var::constant(Tensor::from_vec(p, (views, f.frame_len()))));
+                    let x = Var::constant(policy.observation(&Tensor::from_vec(rows, (views, OBS_DIM))));
+                    let seen = net.observe(&phi, &x, image.as_ref());
+                    let a: Vec<Var<f32>> = match contexts.as_slice() {
+                        [shared] => vec![net.act(&phi, &seen, shared)],
+                        each => (0..views)
+                            .map(|v| net.act(&phi, &seen.slice(Axis::Rows, v, v + 1), &each[v]))
+                            .collect(),
                     };
-                    let x = Var::constant(policy.observation(&Tensor::from_vec(row, (1, OBS_DIM))));
-                    let a = net.act(&phi, &net.observe(&phi, &x, image.as_ref()), &context);
-                    Ok::<_, EvalError>([a.value().get(0, 0) as f64, a.value().get(0, 1) as f64])
+                    Ok::<_, EvalError>(torques_back(Var::concat(&a, Axis::Rows).value()))
                 })?;
                 ends.push(Outcome::of(&tips, &layout, test.tasks[t].goal));
             }

@@ -39,8 +39,8 @@ pub struct EvalConfig {
     /// Trials per test task.
     pub trials: usize,
     pub seed: u64,
-    /// MIL adapts on each given demonstration in this many of the arena's eight symmetries
-    /// ([`crate::eval::outcomes`]; 1: as given). The baselines read it once.
+    /// Every method reads the demonstrations and acts in this many of the arena's eight
+    /// symmetries, its torques turned back and averaged ([`crate::eval::outcomes`]; 1: as given).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub views: usize,
 }

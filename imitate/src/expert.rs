@@ -53,6 +53,32 @@ pub struct Trajectory {
     pub tips: Vec<[f64; 2]>,
 }
 
+/// A point of the plane in the arena turned by `angle` about the shoulder after mirroring it
+/// across the x axis if `mirror`.
+fn turning(angle: f64, mirror: bool) -> impl Fn(f32, f32) -> (f32, f32) {
+    let (c, s) = (angle.cos() as f32, angle.sin() as f32);
+    let m = if mirror { -1.0f32 } else { 1.0 };
+    move |x, y| (c * x - s * m * y, s * x + c * m * y)
+}
+
+/// One observation row in that turned arena (see [`Trajectory::transformed`]); the torques
+/// that go with it are the scene's times the mirror's sign alone.
+pub fn transform_observation(o: &mut [f32], angle: f64, mirror: bool) {
+    let turn = turning(angle, mirror);
+    // (cos q0, sin q0) turns like a point; the elbow's sine flips with the mirror.
+    let (cq, sq) = turn(o[0], o[1]);
+    o[0] = cq;
+    o[1] = sq;
+    if mirror {
+        o[3] = -o[3];
+    }
+    for p in o[4..].chunks_exact_mut(2) {
+        let (x, y) = turn(p[0], p[1]);
+        p[0] = x;
+        p[1] = y;
+    }
+}
+
 impl Trajectory {
     /// The same demonstration in the arena turned by `angle` about the shoulder (after
     /// mirroring it across the x axis if `mirror`). Both are exact symmetries of the arm (planar,
@@ -60,21 +86,11 @@ impl Trajectory {
     /// is a true demonstration of the same task in another scene: training on such copies keeps a
     /// network from memorizing which of its few training scenes wanted which target.
     pub fn transformed(&self, angle: f64, mirror: bool) -> Self {
-        let (c, s) = (angle.cos() as f32, angle.sin() as f32);
         let m = if mirror { -1.0f32 } else { 1.0 };
-        let turn = |x: f32, y: f32| (c * x - s * m * y, s * x + c * m * y);
+        let turn = turning(angle, mirror);
         let mut obs = self.obs.clone();
         for o in obs.chunks_exact_mut(OBS_DIM) {
-            // (cos q0, sin q0) turns like a point; the elbow's sine flips with the mirror.
-            let (cq, sq) = turn(o[0], o[1]);
-            o[0] = cq;
-            o[1] = sq;
-            o[3] *= m;
-            for p in o[4..].chunks_exact_mut(2) {
-                let (x, y) = turn(p[0], p[1]);
-                p[0] = x;
-                p[1] = y;
-            }
+            transform_observation(o, angle, mirror);
         }
         let actions = self.actions.iter().map(|a| a * m).collect();
         let tips = self

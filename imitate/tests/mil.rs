@@ -871,3 +871,47 @@ fn a_demonstrations_views_are_its_turned_scene_in_state_and_frames_alike() {
         state.demo(&turned, None).obs.value().to_vec()
     );
 }
+
+#[test]
+fn acting_in_the_views_turns_the_frame_with_the_scene_and_gives_an_equivariant_policy_its_own_torques() {
+    use envs::reach::OBS_DIM;
+    use imitate::eval::{torques_back, turned_views, SYMMETRIES};
+    use imitate::vision::{frame, to_unit, with_camera};
+    let data = Dataset::generate(&small_recipe(1), |_| {}).unwrap();
+    let (w, h) = (FRAMES.width, FRAMES.height);
+    let row = &data.demos[0].obs[10 * OBS_DIM..11 * OBS_DIM];
+    let drawn = with_camera(w, h, |cam| frame(cam, &data.tasks[0], row)).unwrap();
+    let (rows, pixels) = turned_views(row, Some((&drawn, w, h)), SYMMETRIES);
+    let pixels = pixels.expect("frames");
+    let len = w * h * 3;
+    assert_eq!((rows.len(), pixels.len()), (SYMMETRIES * OBS_DIM, SYMMETRIES * len));
+    for v in 0..SYMMETRIES {
+        // Each view's frame is what MuJoCo draws for that view's observation (bar a few edge pixels).
+        let r = &rows[v * OBS_DIM..(v + 1) * OBS_DIM];
+        let expected = to_unit(&with_camera(w, h, |cam| frame(cam, &data.tasks[0], r)).unwrap());
+        let got = &pixels[v * len..(v + 1) * len];
+        let off = got
+            .iter()
+            .zip(&expected)
+            .filter(|(a, b)| (*a - *b).abs() > 40.0 / 255.0)
+            .count();
+        assert!(off * 100 < len, "view {v}: {off} of {len} values differ");
+    }
+    // A policy equivariant by construction (the elbow's sine; the fingertip crossed with the
+    // first target): turns leave both, a mirror flips both, as it flips torques.
+    let g = |o: &[f32]| [o[3], o[4] * o[7] - o[5] * o[6]];
+    let chosen = Tensor::from_fn((SYMMETRIES, 2), |v, j| g(&rows[v * OBS_DIM..])[j]);
+    let back = torques_back(&chosen);
+    let own = g(row);
+    assert!(own.iter().all(|x| x.abs() > 1e-3), "{own:?}");
+    for j in 0..2 {
+        assert!(
+            (back[j] - own[j] as f64).abs() < 1e-6,
+            "joint {j}: {back:?} against {own:?}"
+        );
+    }
+    // A policy blind to the symmetry (torques = the fingertip's coordinates) averages to nothing.
+    let blind = Tensor::from_fn((SYMMETRIES, 2), |v, j| rows[v * OBS_DIM + 4 + j]);
+    assert!(torques_back(&blind).iter().all(|x| x.abs() < 1e-6));
+    assert!(row[4].abs() + row[5].abs() > 1e-2);
+}
