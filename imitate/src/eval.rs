@@ -156,14 +156,17 @@ pub fn outcomes(
                     .collect();
                 net.prepare(theta, &demos)
             };
-            let phi = net.adapt(theta, &read(0..views), false);
-            let _g = no_grad();
-            // One context for all views (MIL's is none), or each view's own.
-            let contexts: Vec<Context> = if net.method.is_mil() {
-                vec![Context::None]
+            // MIL: one adaptation on every view, no context; a baseline: each view's context.
+            let (phi, contexts): (_, Vec<Context>) = if net.method.is_mil() {
+                (net.adapt(theta, &read(0..views), false), vec![Context::None])
             } else {
-                (0..views).map(|v| net.context(&phi, &read(v..v + 1))).collect()
+                let _g = no_grad();
+                (
+                    theta.clone(),
+                    (0..views).map(|v| net.context(theta, &read(v..v + 1))).collect(),
+                )
             };
+            let _g = no_grad();
             let mut env = Reach::new()?;
             let mut ends = Vec::with_capacity(trials);
             for trial in 0..trials {
