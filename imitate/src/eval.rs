@@ -80,11 +80,17 @@ impl Outcome {
 /// The arena's symmetries: quarter turns about the shoulder, each also mirrored.
 pub const SYMMETRIES: usize = 8;
 
-/// Demonstration `i` of `test` in symmetry `v` of the arena (0: as demonstrated; then mirrored,
-/// a quarter turn, a quarter turn mirrored, …) as `policy` reads it: an exact demonstration of
-/// the same task in the turned scene, a vision policy's frames permuted to match.
+/// Symmetry `v`'s quarter turns and mirror (0: as given; then mirrored, a quarter turn, a quarter
+/// turn mirrored, …).
+fn turns_and_mirror(v: usize) -> (usize, bool) {
+    (v / 2, v % 2 == 1)
+}
+
+/// Demonstration `i` of `test` in symmetry `v` of the arena (see [`turns_and_mirror`]) as
+/// `policy` reads it: an exact demonstration of the same task in the turned scene, a vision
+/// policy's frames permuted to match.
 pub fn view(policy: &Policy, test: &Dataset, frames: Option<&Frames>, i: usize, v: usize) -> Demo {
-    let (turns, mirror) = (v / 2, v % 2 == 1);
+    let (turns, mirror) = turns_and_mirror(v);
     match frames {
         None => policy.demo(&test.demos[i].transformed(turns as f64 * FRAC_PI_2, mirror), None),
         Some(f) => {
@@ -102,10 +108,13 @@ pub fn turned_views(row: &[f32], frame: Option<(&[u8], usize, usize)>, views: us
     let mut rows = Vec::with_capacity(views * OBS_DIM);
     let mut pixels = frame.map(|(p, ..)| Vec::with_capacity(views * p.len()));
     for v in 0..views {
-        let (turns, mirror) = (v / 2, v % 2 == 1);
-        let mut r = row.to_vec();
-        transform_observation(&mut r, turns as f64 * FRAC_PI_2, mirror);
-        rows.extend(r);
+        let (turns, mirror) = turns_and_mirror(v);
+        rows.extend_from_slice(row);
+        transform_observation(
+            &mut rows[v * OBS_DIM..(v + 1) * OBS_DIM],
+            turns as f64 * FRAC_PI_2,
+            mirror,
+        );
         if let (Some(out), Some((p, width, height))) = (pixels.as_mut(), frame) {
             out.extend(vision::to_unit(&vision::symmetry(p, width, height, turns, mirror)));
         }
@@ -119,7 +128,7 @@ pub fn torques_back(actions: &Tensor<f32>) -> [f64; 2] {
     let views = actions.shape().0;
     let mut out = [0.0; 2];
     for v in 0..views {
-        let m = if v % 2 == 1 { -1.0 } else { 1.0 };
+        let m = if turns_and_mirror(v).1 { -1.0 } else { 1.0 };
         for (j, o) in out.iter_mut().enumerate() {
             *o += m * actions.get(v, j) as f64 / views as f64;
         }
