@@ -345,3 +345,40 @@ pub fn reach_frames_per_second(width: usize, height: usize, frames: usize) -> an
     }
     Ok(frames as f64 / start.elapsed().as_secs_f64())
 }
+
+/// One meta-step of meta-imitation training (`imitate::train::meta_gradient`): the state
+/// preset's network for `method` (`lstm_hidden` units for the LSTM baselines) over `meta_batch`
+/// pairs of standard-normal demonstrations of the reaching domain's shape (T × observation,
+/// T × action).
+pub struct ImitateWorkload {
+    network: imitate::policy::Network,
+    theta: Vec<Var<f32>>,
+    pairs: Vec<(imitate::policy::Demo, imitate::policy::Demo)>,
+}
+
+impl ImitateWorkload {
+    pub fn new(method: imitate::policy::Method, lstm_hidden: usize, meta_batch: usize) -> anyhow::Result<Self> {
+        use envs::reach::{ACT_DIM, OBS_DIM, T};
+        let mut config = imitate::experiment::ImitateConfig::preset("quick")?.policy;
+        config.lstm_hidden = lstm_hidden;
+        let network = imitate::policy::Network::new(method, &config);
+        let rng = &mut StdRng::seed_from_u64(0);
+        let theta = network.init::<f32>(rng).vars;
+        let mut demo = || imitate::policy::Demo {
+            obs: Var::constant(normal(rng, (T, OBS_DIM), 1.0)),
+            actions: Var::constant(normal(rng, (T, ACT_DIM), 1.0)),
+            images: None,
+        };
+        let pairs = (0..meta_batch).map(|_| (demo(), demo())).collect();
+        Ok(Self { network, theta, pairs })
+    }
+
+    pub fn run(&self) {
+        std::hint::black_box(imitate::train::meta_gradient(
+            &self.network,
+            &self.theta,
+            &self.pairs,
+            false,
+        ));
+    }
+}

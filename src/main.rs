@@ -294,6 +294,21 @@ enum Bench {
         #[command(flatten)]
         run: Run,
     },
+    /// One meta-step of meta-imitation training (the quick preset's network, random
+    /// demonstrations of the reaching domain's shape), the tasks in parallel.
+    Imitate {
+        /// mil, mil-no-bt, contextual, lstm or lstm-attention.
+        #[arg(long, default_value = "mil")]
+        method: imitate::policy::Method,
+        /// LSTM units of the LSTM baselines (quick preset: 128; the thesis and standard: 512).
+        #[arg(long, value_parser = at_least_one, default_value_t = 128)]
+        lstm_hidden: usize,
+        /// Tasks per meta-step.
+        #[arg(long, value_parser = at_least_one, default_value_t = 5)]
+        meta_batch: usize,
+        #[command(flatten)]
+        run: Run,
+    },
     /// Frames per second of MuJoCo's offscreen renderer, and of the whole video path (render,
     /// overlay, H.264), at each size.
     Render {
@@ -556,6 +571,23 @@ fn main() -> Result<()> {
                 serde_json::json!({
                     "bench": "conv", "images": images, "p50_ms": t.p50_ms,
                     "gflops": w.flops() / (t.p50_ms * 1e-3) / 1e9,
+                }),
+            );
+        }
+        Command::Bench(Bench::Imitate {
+            method,
+            lstm_hidden,
+            meta_batch,
+            run,
+        }) => {
+            let w = bench::ImitateWorkload::new(method, lstm_hidden, meta_batch)?;
+            let t = bench::time(1, run.repeats, || w.run());
+            report(
+                run.json,
+                serde_json::json!({
+                    "bench": "imitate", "method": method, "lstm_hidden": lstm_hidden,
+                    "meta_batch": meta_batch, "threads": rayon::current_num_threads(),
+                    "p50_ms": t.p50_ms, "p99_ms": t.p99_ms,
                 }),
             );
         }

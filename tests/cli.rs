@@ -50,6 +50,26 @@ fn an_unknown_env_is_a_clear_error() {
     assert!(err.contains("unknown env 'dog'") && err.contains("cheetah"), "{err}");
 }
 
+#[test]
+fn the_meta_imitation_bench_times_a_meta_step_of_the_asked_method() {
+    let (ok, out, err) = limber(&[
+        "bench",
+        "imitate",
+        "--method",
+        "lstm-attention",
+        "--repeats",
+        "2",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let line: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(line["method"], "lstm-attention");
+    assert_eq!(line["meta_batch"], 5);
+    assert!(line["p50_ms"].as_f64().unwrap() > 0.0, "{line}");
+    let (ok, _, err) = limber(&["bench", "imitate", "--method", "maml"]);
+    assert!(!ok && err.contains("'maml'") && err.contains("lstm-attention"), "{err}");
+}
+
 fn temp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("limber-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -294,6 +314,7 @@ fn counts_of_zero_are_refused_at_parse_time_naming_the_argument() {
         &["rollout", "--checkpoint", "x", "--alpha", "0"],
         &["eval", "--seeds", "0"],
         &["bench", "mpc", "--candidates", "0"],
+        &["bench", "imitate", "--meta-batch", "0"],
         &["rollout", "--checkpoint", "x", "--video-size", "321x240"],
     ] {
         let (ok, _, err) = limber(args);

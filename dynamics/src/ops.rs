@@ -133,12 +133,12 @@ impl<T: Float> Op<T> {
         self.inputs().into_iter().cloned().collect()
     }
 
-    /// The gradient contribution to each input that needs one, given `g` = ∂L/∂out.
-    pub(crate) fn backward(&self, out: &Var<T>, g: &Var<T>) -> Vec<(Var<T>, Var<T>)> {
+    /// The gradient contribution to each input that `wants` one, given `g` = ∂L/∂out.
+    pub(crate) fn backward(&self, out: &Var<T>, g: &Var<T>, wants: &dyn Fn(&Var<T>) -> bool) -> Vec<(Var<T>, Var<T>)> {
         use Op::*;
         let mut grads = Vec::with_capacity(2);
         let mut push = |input: &Var<T>, f: &dyn Fn() -> Var<T>| {
-            if input.requires_grad() {
+            if input.requires_grad() && wants(input) {
                 grads.push((input.clone(), f()));
             }
         };

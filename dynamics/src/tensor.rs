@@ -141,6 +141,21 @@ impl<T: Float> Tensor<T> {
         Tensor::from_vec(self.data.iter().map(|&x| U::c(x.f64())).collect(), self.shape())
     }
 
+    /// Adds a same-shaped `other` into this tensor's storage if nothing else holds it (then
+    /// `true`; otherwise `false` and nothing changes): gradient accumulation without a new buffer.
+    pub fn add_in_place(&mut self, other: &Self) -> bool {
+        if self.shape() != other.shape() {
+            return false;
+        }
+        let Some(data) = Arc::get_mut(&mut self.data) else {
+            return false;
+        };
+        for (y, &b) in data.iter_mut().zip(other.data.iter()) {
+            *y = *y + b;
+        }
+        true
+    }
+
     pub fn map(&self, f: impl Fn(T) -> T) -> Self {
         // The loop in this body, not in `collect`, so that `f`'s captures are known not to alias
         // the output and the loop vectorizes (through `collect` it ran scalar, reloading them).

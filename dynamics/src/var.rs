@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use crate::ops::Op;
-use crate::tensor::{Shape, Tensor};
+use crate::tensor::{Axis, Shape, Tensor};
 use crate::Float;
 
 thread_local! {
@@ -127,6 +127,20 @@ impl<T: Float> Var<T> {
         self.0.value.item()
     }
 
+    /// `self + other` for gradient accumulation: added into `self`'s buffer when nothing is being
+    /// recorded and nothing else holds it (a variable used at every step of an unrolled LSTM
+    /// otherwise costs a new weight-sized buffer per step), else a new sum.
+    fn accumulate(mut self, other: &Var<T>) -> Var<T> {
+        if !is_recording() {
+            if let Some(node) = Arc::get_mut(&mut self.0) {
+                if node.op.is_none() && node.value.add_in_place(&other.0.value) {
+                    return self;
+                }
+            }
+        }
+        self.add(other)
+    }
+
     /// The same value cut off from the graph (stop-gradient).
     pub fn detach(&self) -> Self {
         Self::constant(self.0.value.clone())
@@ -172,6 +186,24 @@ pub fn grad<T: Float>(output: &Var<T>, wrt: &[Var<T>], create_graph: bool) -> Ve
             leads.insert(var.id());
         }
     }
+    // Without `create_graph`, a parameter's gradient through several products `a·w` (a weight at
+    // every step of an unrolled recurrence) is deferred and taken at the end as one product of
+    // the stacked rows, Σ aᵢᵀgᵢ = [a₁; a₂; …]ᵀ[g₁; g₂; …]: one pass over a gradient the size of
+    // the weight instead of a product and a sum per use.
+    let deferrable: HashSet<u64> = if create_graph {
+        HashSet::new()
+    } else {
+        let mut uses: HashMap<u64, usize> = HashMap::new();
+        for var in &order {
+            if let Some(Op::MatMul(a, w, false, false)) = &var.0.op {
+                if w.0.op.is_none() && wanted.contains(&w.id()) && a.id() != w.id() {
+                    *uses.entry(w.id()).or_default() += 1;
+                }
+            }
+        }
+        uses.into_iter().filter(|&(_, n)| n > 1).map(|(id, _)| id).collect()
+    };
+    let mut deferred: HashMap<u64, Products<T>> = HashMap::new();
     for var in order {
         if !leads.contains(&var.id()) {
             continue;
@@ -184,13 +216,31 @@ pub fn grad<T: Float>(output: &Var<T>, wrt: &[Var<T>], create_graph: bool) -> Ve
         let (Some(g), Some(op)) = (g, &var.0.op) else {
             continue;
         };
-        for (input, g_input) in op.backward(&var, &g) {
+        let mut defers = None;
+        if let Op::MatMul(a, w, false, false) = op {
+            if deferrable.contains(&w.id()) && a.id() != w.id() {
+                let products = deferred.entry(w.id()).or_default();
+                products.lhs.push(a.value().clone());
+                products.grads.push(g.value().clone());
+                defers = Some(w.id());
+            }
+        }
+        let wants = |input: &Var<T>| leads.contains(&input.id()) && defers != Some(input.id());
+        for (input, g_input) in op.backward(&var, &g, &wants) {
             let total = match grads.remove(&input.id()) {
-                Some(previous) => previous.add(&g_input),
+                Some(previous) => previous.accumulate(&g_input),
                 None => g_input,
             };
             grads.insert(input.id(), total);
         }
+    }
+    for (id, products) in deferred {
+        let g = Var::constant(products.sum());
+        let total = match grads.remove(&id) {
+            Some(previous) => previous.accumulate(&g),
+            None => g,
+        };
+        grads.insert(id, total);
     }
     wrt.iter()
         .map(|w| {
@@ -200,6 +250,29 @@ pub fn grad<T: Float>(output: &Var<T>, wrt: &[Var<T>], create_graph: bool) -> Ve
                 .unwrap_or_else(|| Var::constant(Tensor::zeros(w.shape())))
         })
         .collect()
+}
+
+/// A weight's deferred gradient contributions `aᵢᵀ·gᵢ` from products `aᵢ·w` (output gradient `gᵢ`).
+struct Products<T: Float> {
+    lhs: Vec<Tensor<T>>,
+    grads: Vec<Tensor<T>>,
+}
+
+impl<T: Float> Default for Products<T> {
+    fn default() -> Self {
+        Self {
+            lhs: Vec::new(),
+            grads: Vec::new(),
+        }
+    }
+}
+
+impl<T: Float> Products<T> {
+    /// Σ aᵢᵀ·gᵢ as one product of the stacked rows.
+    fn sum(&self) -> Tensor<T> {
+        let stack = |parts: &[Tensor<T>]| Tensor::concat(&parts.iter().collect::<Vec<_>>(), Axis::Rows);
+        stack(&self.lhs).matmul(&stack(&self.grads), true, false)
+    }
 }
 
 /// The nodes `root` depends on through recorded ops, each before all of its inputs.

@@ -300,6 +300,38 @@ fn every_op_matches_finite_differences_to_second_order() {
 }
 
 #[test]
+fn a_weight_in_many_products_and_elsewhere_matches_finite_differences() {
+    // `grad` without create_graph takes a parameter's gradient through several products `a·w`
+    // as one product of the stacked rows; its other uses (w ⊙ w) accumulate as usual.
+    let rng = &mut StdRng::seed_from_u64(5);
+    let xs: Vec<Var<f64>> = [1, 3, 2]
+        .iter()
+        .map(|&rows| Var::constant(away_from_zero(rng, (rows, 4), 0.1, 1.0)))
+        .collect();
+    let f: F = Box::new(move |p| {
+        let (w, h) = (&p[0], &p[1]);
+        let mut out = h.matmul(w).tanh();
+        for x in &xs {
+            out = out.add(&x.matmul(w).mul(&out).sum_to((1, 3)));
+        }
+        // m in two products and in one with itself (whose gradient is not deferred).
+        let m = &p[2];
+        let out = out.matmul(m).tanh().matmul(m).add(&m.matmul(m).sum_to((1, 3)));
+        out.add(&w.mul(w).sum_to((1, 3)))
+    });
+    check(
+        "a weight in many products",
+        f,
+        vec![
+            away_from_zero(rng, (4, 3), 0.1, 1.0),
+            away_from_zero(rng, (1, 4), 0.1, 1.0),
+            away_from_zero(rng, (3, 3), 0.1, 1.0),
+        ],
+        rng,
+    );
+}
+
+#[test]
 fn detach_stops_the_gradient() {
     let x = Var::param(Tensor::from_vec(vec![2.0f64, -3.0], (1, 2)));
     let g = grad(&x.mul(&x.detach()).sum(), std::slice::from_ref(&x), false);

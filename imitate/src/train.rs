@@ -489,23 +489,7 @@ pub fn train(
                 (demo(t * k + a, r, &mut rng), demo(t * k + b, r, &mut rng))
             })
             .collect();
-        let theta = &state.policy.params.vars;
-        let per_task: Vec<(Vec<Tensor<f32>>, f32)> = pairs
-            .par_iter()
-            .map(|(a, b)| {
-                let loss = if frozen {
-                    network.prepared_task_loss(theta, std::slice::from_ref(a), b)
-                } else {
-                    network.task_loss(theta, std::slice::from_ref(a), b)
-                };
-                let g = grad(&loss, theta, false)
-                    .into_iter()
-                    .map(|g| g.value().clone())
-                    .collect();
-                (g, loss.item())
-            })
-            .collect();
-        let loss = per_task.iter().map(|(_, l)| l).sum::<f32>() / pairs.len() as f32;
+        let (mut mean, loss) = meta_gradient(&network, &state.policy.params.vars, &pairs, frozen);
         if !loss.is_finite() {
             return Err(TrainError::Diverged {
                 method,
@@ -513,8 +497,6 @@ pub fn train(
                 loss,
             });
         }
-        let grads: Vec<Vec<Tensor<f32>>> = per_task.into_iter().map(|(g, _)| g).collect();
-        let mut mean = dynamics::meta::mean_of(&grads);
         clip_by_value(&mut mean, train.meta_clip as f32);
         if train.cosine {
             state.adam.lr = cosine_lr(train.lr, ANNEALED_TO, state.iteration, train.iterations) as f32;
@@ -534,4 +516,34 @@ pub fn train(
         save(path, &state, train, &data.recipe)?;
     }
     Ok((state.policy, state.losses))
+}
+
+/// One meta-step's gradient and loss: the mean over the meta-batch's (support, query) pairs of
+/// [`Network::task_loss`] (of [`Network::prepared_task_loss`] if the demonstrations are
+/// `prepared`), with respect to `theta`, the tasks in parallel (`limber bench imitate` times it;
+/// one graph per thread, the LSTM's demonstrations in one batch, was no faster).
+pub fn meta_gradient(
+    network: &Network,
+    theta: &[Var<f32>],
+    pairs: &[(Demo, Demo)],
+    prepared: bool,
+) -> (Vec<Tensor<f32>>, f32) {
+    let per_task: Vec<(Vec<Tensor<f32>>, f32)> = pairs
+        .par_iter()
+        .map(|(a, b)| {
+            let loss = if prepared {
+                network.prepared_task_loss(theta, std::slice::from_ref(a), b)
+            } else {
+                network.task_loss(theta, std::slice::from_ref(a), b)
+            };
+            let g = grad(&loss, theta, false)
+                .into_iter()
+                .map(|g| g.value().clone())
+                .collect();
+            (g, loss.item())
+        })
+        .collect();
+    let loss = per_task.iter().map(|(_, l)| l).sum::<f32>() / pairs.len() as f32;
+    let grads: Vec<Vec<Tensor<f32>>> = per_task.into_iter().map(|(g, _)| g).collect();
+    (dynamics::meta::mean_of(&grads), loss)
 }
