@@ -353,7 +353,7 @@ pub fn reach_frames_per_second(width: usize, height: usize, frames: usize) -> an
 pub struct ImitateWorkload {
     network: imitate::policy::Network,
     theta: Vec<Var<f32>>,
-    pairs: Vec<(imitate::policy::Demo, imitate::policy::Demo)>,
+    pairs: Vec<(Vec<imitate::policy::Demo>, imitate::policy::Demo)>,
 }
 
 impl ImitateWorkload {
@@ -369,7 +369,7 @@ impl ImitateWorkload {
             actions: Var::constant(normal(rng, (T, ACT_DIM), 1.0)),
             images: None,
         };
-        let pairs = (0..meta_batch).map(|_| (demo(), demo())).collect();
+        let pairs = (0..meta_batch).map(|_| (vec![demo()], demo())).collect();
         Ok(Self { network, theta, pairs })
     }
 

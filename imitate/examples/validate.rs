@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p imitate --example validate -- METHOD ITERATIONS TASKS [INNER_LR]`,
 //! with `M` (loss multiplier), `CLIP`, `LEARN_LR` (0/1: MIL learns its step sizes), `LN` (0/1), `TWO` (0/1), `STEPS`, `BT`, `LSTM` (units; quick: 128), `MB`, `LR`,
-//! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets; with `VISION=1` in the turned renderings), `COSINE` (0/1: anneal `LR`), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
+//! `AUGMENT` (0/1), `DISTRACTORS` (0/1: move the distractor targets; with `VISION=1` in the turned renderings), `COSINE` (0/1: anneal `LR`), `SUPPORT_VIEWS` (MIL adapts on that many of the arena's 8 symmetries of the support in training), `TAG` (the checkpoint's name suffix), `TEST` (1: score on the quick
 //! experiment's test tasks, seed 1001), `SEEN` (1: on 40 tasks of the training colours, seed 3), `EVAL` (1: score the checkpoint as saved, no training), `VIEWS` (read the demonstrations and act in that many of the arena's 8 symmetries; `eval.views`)
 //! and `VISION` (1: the vision preset's network, with
 //! `PRETRAIN` steps of pose pretraining, `FREEZE` 0/1, `LAYERS` convolutions of `FILTERS`, the last of stride `LAST_STRIDE`; frames rendered
@@ -106,6 +106,7 @@ fn main() {
         augment: env("AUGMENT", 1.0) > 0.5,
         // With `VISION=1`, `DISTRACTORS` moves them in the renderings instead.
         distractors: env("DISTRACTORS", 0.0) > 0.5 && policy.vision.is_none(),
+        support_views: env("SUPPORT_VIEWS", 1.0) as usize,
         ..TrainConfig::default()
     };
     // `TAG=name`: a checkpoint of its own for another setting (else `METHOD-TASKS`).

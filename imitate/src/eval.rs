@@ -4,7 +4,7 @@
 //! last 10.
 
 use crate::demos::Dataset;
-use crate::expert::transform_observation;
+use crate::expert::{transform_observation, Trajectory};
 use crate::policy::{Context, Demo};
 use crate::train::Policy;
 use crate::vision::{self, Frames};
@@ -92,13 +92,19 @@ fn turns_and_mirror(v: usize) -> (usize, bool) {
 pub fn view(policy: &Policy, test: &Dataset, frames: Option<&Frames>, i: usize, v: usize) -> Demo {
     let (turns, mirror) = turns_and_mirror(v);
     match frames {
-        None => policy.demo(&test.demos[i].transformed(turns as f64 * FRAC_PI_2, mirror), None),
+        None => policy.demo(&in_view(&test.demos[i], v), None),
         Some(f) => {
             let r = &f.demos[i][0];
             let pixels = vision::symmetry(&r.pixels, f.width, f.height, turns, mirror);
             policy.demo(&r.scene(turns, mirror), Some(&pixels))
         }
     }
+}
+
+/// A state demonstration in symmetry `v` of the arena (see [`turns_and_mirror`]).
+pub fn in_view(d: &Trajectory, v: usize) -> Trajectory {
+    let (turns, mirror) = turns_and_mirror(v);
+    d.transformed(turns as f64 * FRAC_PI_2, mirror)
 }
 
 /// The observation `row` (and its frame's pixels, width × height) turned into each of the first

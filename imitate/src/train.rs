@@ -44,7 +44,20 @@ pub struct TrainConfig {
     /// (state input only: [`Trajectory::with_distractors_moved`](crate::expert::Trajectory::with_distractors_moved)).
     #[serde(default)]
     pub distractors: bool,
+    /// MIL adapts on the support demonstration in the first this many of the arena's eight
+    /// symmetries, its inner gradient averaged over them, as it does at test time with
+    /// `eval.views` (state input; 1: as drawn).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub support_views: usize,
     pub seed: u64,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 impl TrainConfig {
@@ -72,6 +85,7 @@ impl Default for TrainConfig {
             checkpoint_every: 250,
             augment: true,
             distractors: false,
+            support_views: 1,
             seed: 0,
         }
     }
@@ -252,6 +266,8 @@ pub enum TrainError {
     TooFewDemos(usize),
     #[error("train.distractors moves the targets of the state input; a vision policy sees them in its frames: set policy.vision.distractors to render them moved")]
     DistractorsInFrames,
+    #[error("train.support_views = {0} needs a MIL policy on state input, at most 8 views")]
+    SupportViews(usize),
     #[error("{what}: frames of {got}, the network (policy.vision) reads {want}")]
     ImageSize { what: String, got: String, want: String },
     #[error("the {method} meta-loss became {loss} at iteration {iteration} (lower train.lr or the inner step)")]
@@ -359,6 +375,11 @@ pub fn train(
         return Err(TrainError::DistractorsInFrames);
     }
     let frames = check_frames(&network, frames, "the training frames")?;
+    let views = train.support_views;
+    if views == 0 || views > crate::eval::SYMMETRIES || (views > 1 && (!method.is_mil() || network.vision().is_some()))
+    {
+        return Err(TrainError::SupportViews(views));
+    }
     let mut state = if path.exists() {
         let (state, t, recipe) = load_state(path)?;
         let what = if state.policy.network != network {
@@ -435,21 +456,23 @@ pub fn train(
         // draws what the uninterrupted one would have.
         let mut rng = StdRng::seed_from_u64(train.seed ^ (state.iteration as u64).wrapping_mul(0x9e37_79b9));
         let policy = &state.policy;
+        // A state demonstration as drawn: augmented, its distractors moved.
+        let drawn = |i: usize, rng: &mut StdRng| {
+            let mut d = Cow::Borrowed(&data.demos[i]);
+            if train.augment {
+                let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
+                d = Cow::Owned(d.transformed(angle, mirror));
+            }
+            if train.distractors {
+                d = Cow::Owned(d.with_distractors_moved(data.tasks[i / k].goal, rng));
+            }
+            d
+        };
         // With `recolor`, a task's two demonstrations are drawn from the same rendering copy `r`
         // (the same colours); otherwise each draws its own.
         let demo = |i: usize, r: Option<usize>, rng: &mut StdRng| match frames {
             _ if !plain.is_empty() => plain[i].clone(),
-            None => {
-                let mut d = Cow::Borrowed(&data.demos[i]);
-                if train.augment {
-                    let (angle, mirror) = (rng.random_range(-PI..PI), rng.random_bool(0.5));
-                    d = Cow::Owned(d.transformed(angle, mirror));
-                }
-                if train.distractors {
-                    d = Cow::Owned(d.with_distractors_moved(data.tasks[i / k].goal, rng));
-                }
-                policy.demo(&d, None)
-            }
+            None => policy.demo(&drawn(i, rng), None),
             // One of the turned renderings (the first without augmentation), then one of the
             // arena's eight symmetries; frozen convolutions read its feature points from the table.
             Some(f) => {
@@ -477,7 +500,7 @@ pub fn train(
                 }
             }
         };
-        let pairs: Vec<(Demo, Demo)> = (0..train.meta_batch)
+        let pairs: Vec<(Vec<Demo>, Demo)> = (0..train.meta_batch)
             .map(|_| {
                 let t = rng.random_range(0..data.tasks.len());
                 let a = rng.random_range(0..k);
@@ -486,7 +509,15 @@ pub fn train(
                     Some(f) if recolor && train.augment => Some(rng.random_range(0..f.demos[t * k].len())),
                     _ => None,
                 };
-                (demo(t * k + a, r, &mut rng), demo(t * k + b, r, &mut rng))
+                let support = if views > 1 {
+                    let d = drawn(t * k + a, &mut rng);
+                    (0..views)
+                        .map(|v| policy.demo(&crate::eval::in_view(&d, v), None))
+                        .collect()
+                } else {
+                    vec![demo(t * k + a, r, &mut rng)]
+                };
+                (support, demo(t * k + b, r, &mut rng))
             })
             .collect();
         let (mut mean, loss) = meta_gradient(&network, &state.policy.params.vars, &pairs, frozen);
@@ -525,16 +556,16 @@ pub fn train(
 pub fn meta_gradient(
     network: &Network,
     theta: &[Var<f32>],
-    pairs: &[(Demo, Demo)],
+    pairs: &[(Vec<Demo>, Demo)],
     prepared: bool,
 ) -> (Vec<Tensor<f32>>, f32) {
     let per_task: Vec<(Vec<Tensor<f32>>, f32)> = pairs
         .par_iter()
         .map(|(a, b)| {
             let loss = if prepared {
-                network.prepared_task_loss(theta, std::slice::from_ref(a), b)
+                network.prepared_task_loss(theta, a, b)
             } else {
-                network.task_loss(theta, std::slice::from_ref(a), b)
+                network.task_loss(theta, a, b)
             };
             let g = grad(&loss, theta, false)
                 .into_iter()

@@ -915,3 +915,46 @@ fn acting_in_the_views_turns_the_frame_with_the_scene_and_gives_an_equivariant_p
     assert!(torques_back(&blind).iter().all(|x| x.abs() < 1e-6));
     assert!(row[4].abs() + row[5].abs() > 1e-2);
 }
+
+#[test]
+fn support_views_need_mil_on_state_input_and_are_part_of_the_run() {
+    let dir = std::env::temp_dir().join(format!("limber-mil-views-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = Dataset::generate(&small_recipe(4), |_| {}).unwrap();
+    let config = PolicyConfig {
+        hidden: vec![16, 16],
+        lstm_hidden: 8,
+        ..PolicyConfig::default()
+    };
+    let t = |support_views| TrainConfig {
+        iterations: 20,
+        support_views,
+        checkpoint_every: 10,
+        ..TrainConfig::default()
+    };
+    let path = dir.join("views.safetensors");
+    for (method, views) in [(Method::Lstm, 8), (Method::Mil, 0), (Method::Mil, 9)] {
+        let e = train(method, &config, &t(views), &data, None, &path, |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&format!("support_views = {views}")), "{e}");
+    }
+    assert!(!path.exists(), "refused before anything was written");
+    let trained = train(Method::Mil, &config, &t(8), &data, None, &path, |_| {})
+        .unwrap()
+        .0;
+    assert!(trained
+        .params
+        .values()
+        .iter()
+        .all(|v| v.data().iter().all(|x| x.is_finite())));
+    // A run adapting on eight views does not resume as a run adapting on one.
+    let e = train(Method::Mil, &config, &t(1), &data, None, &path, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("views.safetensors") && e.contains("training settings"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
