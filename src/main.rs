@@ -222,6 +222,10 @@ enum Command {
         /// Print the table as JSON (task, method, mean and normalized return, per-seed returns).
         #[arg(long)]
         json: bool,
+        /// Rewrite the rollout files of a Limber before 2026-12-22 in this eval folder into
+        /// today's hashed keys (running nothing), then stop.
+        #[arg(long, value_name = "DIR", exclusive = true)]
+        migrate_cache: Option<PathBuf>,
     },
     /// The thesis test tasks (a)–(m): env, perturbation, schedule, relation to training.
     Tasks {
@@ -757,7 +761,13 @@ fn main() -> Result<()> {
             seed,
             out,
             json,
+            migrate_cache,
         } => {
+            if let Some(dir) = migrate_cache {
+                let n = adapt::eval::migrate(&dir)?;
+                println!("{}: {n} rollout files rewritten", dir.display());
+                return Ok(());
+            }
             let spec = run::eval_spec(&run::EvalArgs {
                 preset,
                 config,

@@ -310,7 +310,11 @@ fn record(s: &Setup, rule: &RuleConfig, stride: usize) -> Result<(Rollout, Recor
     bar.set_message(format!("rollout ({:?})", rule.kind));
     bar.set_length(s.loop_cfg.steps as u64);
     let mut frames = vec![];
-    let rollout = closed_loop::run(&s.members, rule, &mut env, &s.loop_cfg, |t, env| {
+    let controller = closed_loop::Controller::Learned {
+        members: &s.members,
+        rule,
+    };
+    let rollout = closed_loop::run(controller, &mut env, &s.loop_cfg, |t, env| {
         bar.set_position(t as u64 + 1);
         if t % stride == 0 {
             frames.push((t, Snapshot::of(env)));

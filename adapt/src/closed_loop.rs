@@ -1,21 +1,24 @@
 //! The closed loop (Algorithm 8): at every step adapt from θ* on the newest M transitions
 //! (including the one just observed), plan with the adapted model, filter, act; record what
 //! happened, how long each part took, and the K-step model error before and after adaptation.
+//! MPC on the true model runs in the same loop, so filter, records and timing apply to every method.
 
 use crate::config::{Config, FilterConfig, RuleConfig};
 use crate::data::{Batch, Path};
 use crate::learner::Learner;
 use crate::model::{Planning, PlanningWorkspace};
+use crate::oracle::TrueDynamics;
 use dynamics::infer::Precision;
 use envs::{Env, EnvError};
 use mpc::{BatchDynamics, CommandFilter, Limits, Planner, PlannerKind, QpConfig};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Settings of one closed-loop rollout.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct LoopConfig {
     pub steps: usize,
     pub candidates: usize,
@@ -183,16 +186,55 @@ pub fn planner_reward(env: &Env) -> impl Fn(&[f32], &[f32], &[f32], &mut [f32]) 
     move |s, a, n, out| reward.batch(s, a, n, out)
 }
 
-/// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`, with
-/// one model or an ensemble of MLP `members` (their predictions averaged; each adapts on the same
-/// window; the K-step errors are in the first member's units).
-/// MLP models adapt their parameters with `rule` at every step; an LSTM (RBAC) reads the same
-/// window from the zero state, as it was trained (pre-update = the zero state).
-/// The planner keeps its warm start (iCEM, MPPI) from step to step. `on_step(t, env)` sees the env
-/// after each step (progress bars, snapshots for videos).
+/// What plans the steps of a closed loop.
+#[derive(Clone, Copy)]
+pub enum Controller<'a> {
+    /// Learned models — one, or an ensemble of MLPs whose predictions are averaged — adapted by
+    /// `rule` at every step from θ* on the newest window (the K-step errors are in the first
+    /// member's units).
+    Learned { members: &'a [Learner], rule: &'a RuleConfig },
+    /// MPC with the true MuJoCo model, the env's own model and state at every step (the thesis'
+    /// reference row); it measures no model error.
+    TrueModel,
+}
+
+/// The learned side of a loop: θ*'s planning model, a workspace for the K-step errors, and
+/// the adapted models of the last K steps (each step's error is measured K steps later).
+struct Learned<'a> {
+    members: &'a [Learner],
+    rule: &'a RuleConfig,
+    prior: Planning,
+    ws: PlanningWorkspace,
+    recent: VecDeque<Planning>,
+}
+
+impl Learned<'_> {
+    /// Every member's model from its own parameters (θ* or adapted), as one planning model.
+    fn planning(&self, model: &dyn Fn(&Learner) -> Planning) -> Planning {
+        Planning::ensemble(self.members.iter().map(model).collect())
+    }
+
+    /// The model to plan with after adapting on `window`. MLP models adapt their parameters with
+    /// the rule; an LSTM (RBAC) reads the window from the zero state, as it was trained.
+    fn adapted(&mut self, window: &Batch, precision: Precision) -> Planning {
+        match (&self.prior, &mut self.ws) {
+            (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, window)),
+            _ if Learner::adapts(self.rule, window) => {
+                self.planning(&|l| l.planning(&l.adapt(self.rule, window), precision))
+            }
+            // Without adaptation the prior is the model: share it, no copy of θ*.
+            _ => self.prior.clone(),
+        }
+    }
+}
+
+/// Runs one closed-loop rollout on `env` (its schedule already set), from `reset(seed)`, planned
+/// by `controller`: at every step the model (adapted, or the true one), a plan, the command
+/// filter, the step; the records, timings and (learned models) K-step errors of each. The planner
+/// keeps its warm start (iCEM, MPPI) from step to step. `on_step(t, env)` sees the env after each
+/// step (progress bars, snapshots for videos).
 pub fn run(
-    members: &[Learner],
-    rule: &RuleConfig,
+    controller: Controller,
     env: &mut Env,
     cfg: &LoopConfig,
     mut on_step: impl FnMut(usize, &Env),
@@ -201,12 +243,20 @@ pub fn run(
     let reward = planner_reward(env);
     let mut planner = cfg.planner(a);
     let mut filter = cfg.command_filter(a, env.dt());
-    // Every member's model from its own parameters (θ* or adapted), as one planning model.
-    let planning = |model: &dyn Fn(&Learner) -> Planning| Planning::ensemble(members.iter().map(model).collect());
-    let prior = planning(&|l| l.planning(&l.params, cfg.precision));
-    let mut ws = prior.workspace(1);
-    let k = cfg.error_horizon;
-    let mut models: VecDeque<Planning> = VecDeque::with_capacity(k + 1);
+    let mut learned = match controller {
+        Controller::Learned { members, rule } => {
+            let prior = Planning::ensemble(members.iter().map(|l| l.planning(&l.params, cfg.precision)).collect());
+            Some(Learned {
+                members,
+                rule,
+                ws: prior.workspace(1),
+                prior,
+                recent: VecDeque::with_capacity(cfg.error_horizon + 1),
+            })
+        }
+        Controller::TrueModel => None,
+    };
+    let k = if learned.is_some() { cfg.error_horizon } else { 0 };
     let mut path = Path {
         obs: env.reset(cfg.seed)?,
         act: vec![],
@@ -216,12 +266,10 @@ pub fn run(
     let mut total = 0.0;
     for t in 0..cfg.steps {
         let clock = Instant::now();
-        let window = recent(&path, cfg.window, o, a);
-        let model = match (&prior, &mut ws) {
-            (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, &window)),
-            _ if Learner::adapts(rule, &window) => planning(&|l| l.planning(&l.adapt(rule, &window), cfg.precision)),
-            // Without adaptation the prior is the model: share it, no copy of θ*.
-            _ => prior.clone(),
+        let model = match &mut learned {
+            Some(l) => l.adapted(&recent(&path, cfg.window, o, a), cfg.precision),
+            // The env's model as it is now (a perturbation included), from its current state.
+            None => Planning::True(Arc::new(TrueDynamics::new(env))),
         };
         let adapt_ms = clock.elapsed().as_secs_f64() * 1e3;
         let clock = Instant::now();
@@ -251,19 +299,17 @@ pub fn run(
         });
         path.act.extend(&action);
         path.obs.extend(&step.obs);
-        if k == 0 {
-            on_step(t, env);
-            continue;
-        }
-        if models.len() == k {
-            models.pop_front();
-        }
-        models.push_back(model);
-        if t + 1 >= k {
-            let first = t + 1 - k;
-            let std = &members[0].norms.obs.std;
-            records[first].pre_error = Some(k_step_error(&prior, &mut ws, &path, first, k, std));
-            records[first].post_error = Some(k_step_error(&models[0], &mut ws, &path, first, k, std));
+        if let Some(l) = learned.as_mut().filter(|_| k > 0) {
+            if l.recent.len() == k {
+                l.recent.pop_front();
+            }
+            l.recent.push_back(model);
+            if t + 1 >= k {
+                let first = t + 1 - k;
+                let std = &l.members[0].norms.obs.std;
+                records[first].pre_error = Some(k_step_error(&l.prior, &mut l.ws, &path, first, k, std));
+                records[first].post_error = Some(k_step_error(&l.recent[0], &mut l.ws, &path, first, k, std));
+            }
         }
         on_step(t, env);
     }
@@ -291,32 +337,4 @@ pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<(Path, f64)
         path.obs.extend(&step.obs);
     }
     Ok((path, total))
-}
-
-/// MPC with the true MuJoCo model (`cfg`'s planner over `TrueDynamics`): the thesis' reference
-/// row. Returns the rollout's return.
-pub fn run_true_model(env: &mut Env, cfg: &LoopConfig) -> Result<f64, EnvError> {
-    let reward = planner_reward(env);
-    let mut obs = env.reset(cfg.seed)?;
-    let mut model = crate::oracle::TrueDynamics::new(env);
-    let mut planner = cfg.planner(env.act_dim());
-    let mut total = 0.0;
-    for _ in 0..cfg.steps {
-        let state: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-        let action: Vec<f64> = planner
-            .plan(&model, &reward, &state)
-            .action
-            .iter()
-            .map(|&v| v as f64)
-            .collect();
-        let step = env.step(&action)?;
-        total += step.reward;
-        obs = step.obs;
-        if step.info.event.is_some() {
-            // The perturbation changed the model itself (a switch or resample): take a new snapshot.
-            model = crate::oracle::TrueDynamics::new(env);
-        }
-        model.set_state(&env.save_state());
-    }
-    Ok(total)
 }

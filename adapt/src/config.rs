@@ -486,11 +486,6 @@ impl Config {
                 return bad("mpc.filter: velocity, acceleration and jerk must be positive numbers");
             }
         }
-        if self.mpc.precision == Precision::Bf16 && !dynamics::kernels::amx::available() {
-            return bad(&dynamics::infer::NoAmx
-                .to_string()
-                .replace("precision bf16", "mpc.precision = \"bf16\""));
-        }
         if !(self.rule.alpha.is_finite() && self.rule.alpha > 0.0) && self.rule.kind != RuleKind::Mb {
             return bad(&format!(
                 "rule.alpha = {}: it must be a positive number",
@@ -522,6 +517,20 @@ impl Config {
         }
         if self.eval.inner_steps == Some(0) {
             return bad("eval.inner_steps = 0: it must be at least 1");
+        }
+        Ok(())
+    }
+
+    /// Refuses to plan in bf16 on a CPU without AMX tiles. Checked when a run starts, not when a
+    /// file is read, so that configs and cached results of bf16 runs stay readable everywhere.
+    pub fn check_hardware(&self, source_name: &str) -> Result<(), ConfigError> {
+        if self.mpc.precision == Precision::Bf16 && !dynamics::kernels::amx::available() {
+            return Err(ConfigError::Invalid {
+                source_name: source_name.into(),
+                message: dynamics::infer::NoAmx
+                    .to_string()
+                    .replace("precision bf16", "mpc.precision = \"bf16\""),
+            });
         }
         Ok(())
     }

@@ -1,8 +1,9 @@
 //! Learned dynamics as planners see them: `ŝ' = s + denorm(f(norm(s), norm(a)))`, an MLP or an
 //! LSTM over frozen weights in f32 or bf16, implementing `mpc::BatchDynamics` with per-thread
-//! scratch.
+//! scratch; and [`Planning`], any of them (or the true model) as one closed loop plans with it.
 
 use crate::data::Batch;
+use crate::oracle::{TrueDynamics, TrueWorkspace};
 use dynamics::infer::{
     LstmBf16, LstmBf16Scratch, LstmScratch, LstmWeights, MlpBf16, MlpBf16Scratch, MlpScratch, MlpWeights, NoAmx,
     Precision,
@@ -400,18 +401,20 @@ impl BatchDynamics for MlpEnsemble {
 }
 
 /// Any planning model, so one closed loop serves MLP (MB, MB+DE, GBAC), LSTM (RBAC) and
-/// ensemble runs.
+/// ensemble runs, and MPC on the true MuJoCo model.
 #[derive(Clone)]
 pub enum Planning {
     Mlp(Arc<MlpDynamics>),
     Lstm(LstmDynamics),
     Ensemble(Arc<MlpEnsemble>),
+    True(Arc<TrueDynamics>),
 }
 
 pub enum PlanningWorkspace {
     Mlp(MlpWorkspace),
     Lstm(LstmWorkspace),
     Ensemble(EnsembleWorkspace),
+    True(TrueWorkspace),
 }
 
 impl Planning {
@@ -440,6 +443,7 @@ impl BatchDynamics for Planning {
             Planning::Mlp(m) => m.state_dim(),
             Planning::Lstm(m) => m.state_dim(),
             Planning::Ensemble(m) => m.state_dim(),
+            Planning::True(m) => m.state_dim(),
         }
     }
 
@@ -448,6 +452,7 @@ impl BatchDynamics for Planning {
             Planning::Mlp(m) => m.action_dim(),
             Planning::Lstm(m) => m.action_dim(),
             Planning::Ensemble(m) => m.action_dim(),
+            Planning::True(m) => m.action_dim(),
         }
     }
 
@@ -456,12 +461,15 @@ impl BatchDynamics for Planning {
             Planning::Mlp(m) => PlanningWorkspace::Mlp(m.workspace(rows)),
             Planning::Lstm(m) => PlanningWorkspace::Lstm(m.workspace(rows)),
             Planning::Ensemble(m) => PlanningWorkspace::Ensemble(m.workspace(rows)),
+            Planning::True(m) => PlanningWorkspace::True(m.workspace(rows)),
         }
     }
 
     fn begin(&self, ws: &mut PlanningWorkspace) {
-        if let (Planning::Lstm(m), PlanningWorkspace::Lstm(w)) = (self, ws) {
-            m.begin(w);
+        match (self, ws) {
+            (Planning::Lstm(m), PlanningWorkspace::Lstm(w)) => m.begin(w),
+            (Planning::True(m), PlanningWorkspace::True(w)) => m.begin(w),
+            _ => {}
         }
     }
 
@@ -470,6 +478,7 @@ impl BatchDynamics for Planning {
             (Planning::Mlp(m), PlanningWorkspace::Mlp(w)) => m.predict(w, states, actions, next),
             (Planning::Lstm(m), PlanningWorkspace::Lstm(w)) => m.predict(w, states, actions, next),
             (Planning::Ensemble(m), PlanningWorkspace::Ensemble(w)) => m.predict(w, states, actions, next),
+            (Planning::True(m), PlanningWorkspace::True(w)) => m.predict(w, states, actions, next),
             _ => panic!("Planning::predict: a workspace of the other model kind"),
         }
     }
@@ -479,6 +488,7 @@ impl BatchDynamics for Planning {
             Planning::Mlp(m) => m.flops_per_row(),
             Planning::Lstm(m) => m.flops_per_row(),
             Planning::Ensemble(m) => m.flops_per_row(),
+            Planning::True(m) => m.flops_per_row(),
         }
     }
 }

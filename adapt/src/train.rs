@@ -4,7 +4,7 @@
 //! iteration the dataset and then the checkpoint are written atomically, so a killed run resumes
 //! after its last finished iteration with nothing lost.
 
-use crate::closed_loop::{k_step_error, median, random_path, run, LoopConfig};
+use crate::closed_loop::{k_step_error, median, random_path, run, Controller, LoopConfig};
 use crate::config::Config;
 use crate::data::{Dataset, Path as DataPath};
 use crate::learner::{Architecture, Learner, LearnerError};
@@ -32,6 +32,8 @@ pub enum TrainError {
     Blind { env: String, name: String, names: String },
     #[error(transparent)]
     Lock(#[from] crate::runlock::LockError),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
 }
 
 /// What one finished iteration reports.
@@ -155,6 +157,7 @@ pub fn train(
 ) -> Result<Learner, TrainError> {
     // Held until training returns: a second writer of `dir` is refused, naming this process.
     let _lock = crate::runlock::RunLock::acquire(dir)?;
+    cfg.check_hardware(&dir.join("config.toml").display().to_string())?;
     // An oracle trains on its task's env (a user's MJCF too), everyone else on the built-in one.
     let task = cfg.train.task.as_ref().and_then(|t| t.task());
     let mut env = match &task {
@@ -206,8 +209,11 @@ pub fn train(
                 path
             } else {
                 let loop_cfg = LoopConfig::training(cfg, t.steps, seed);
-                let one = std::slice::from_ref(&learner);
-                let rollout = run(one, &cfg.rule, &mut env, &loop_cfg, |s, _| {
+                let controller = Controller::Learned {
+                    members: std::slice::from_ref(&learner),
+                    rule: &cfg.rule,
+                };
+                let rollout = run(controller, &mut env, &loop_cfg, |s, _| {
                     progress(
                         it,
                         Phase::Rollout {

@@ -1,7 +1,7 @@
 //! Learning to adapt end to end, at small size: meta-training, the closed loop, model errors,
 //! checkpoints and resume, bad input.
 
-use adapt::closed_loop::{run, LoopConfig};
+use adapt::closed_loop::{run, Controller, LoopConfig};
 use adapt::config::{Config, RuleKind};
 use adapt::learner::Learner;
 use adapt::train::{train, CHECKPOINT};
@@ -32,14 +32,11 @@ fn medians(learner: &Learner, cfg: &Config, schedule: Schedule, seed: u64) -> (f
     let mut env = Env::new(cfg.env).unwrap();
     env.set_schedule(schedule);
     let loop_cfg = LoopConfig::test(cfg, cfg.eval.steps, seed);
-    let r = run(
-        std::slice::from_ref(learner),
-        &learner.rule,
-        &mut env,
-        &loop_cfg,
-        |_, _| {},
-    )
-    .unwrap();
+    let controller = Controller::Learned {
+        members: std::slice::from_ref(learner),
+        rule: &learner.rule,
+    };
+    let r = run(controller, &mut env, &loop_cfg, |_, _| {}).unwrap();
     assert_eq!(
         r.records.iter().filter(|s| s.post_error.is_some()).count(),
         cfg.eval.steps + 1 - cfg.eval.error_horizon
@@ -130,14 +127,17 @@ fn an_unknown_config_key_is_an_error_naming_it() {
     assert!(e.contains("fast") && e.contains("quick"), "{e}");
     assert_eq!(Config::preset("quick").unwrap().rule.kind, RuleKind::Gbac);
     assert_eq!(Config::preset("paper").unwrap().model.hidden, vec![512, 512, 512]);
-    // Precision: f32 unless asked; a wrong value names the choices; bf16 only with AMX.
+    // Precision: f32 unless asked; a wrong value names the choices; a bf16 config reads on any
+    // CPU (its cached results too), and a run planning in bf16 needs AMX.
     assert_eq!(Config::preset("quick").unwrap().mpc.precision, Precision::F32);
     let with =
         |p: &str| include_str!("small.toml").replace("horizon = 5", &format!("horizon = 5\nprecision = \"{p}\""));
     let e = Config::from_toml(&with("fp8"), "my.toml").err().unwrap().to_string();
     assert!(e.contains("fp8") && e.contains("bf16"), "{e}");
-    match Config::from_toml(&with("bf16"), "my.toml") {
-        Ok(cfg) => assert!(amx::available() && cfg.mpc.precision == Precision::Bf16),
+    let cfg = Config::from_toml(&with("bf16"), "my.toml").unwrap();
+    assert_eq!(cfg.mpc.precision, Precision::Bf16);
+    match cfg.check_hardware("my.toml") {
+        Ok(()) => assert!(amx::available()),
         Err(e) => assert!(!amx::available() && e.to_string().contains("mpc.precision"), "{e}"),
     }
 }
@@ -194,65 +194,64 @@ fn every_planner_runs_in_the_closed_loop_seeded_and_the_filter_limits_commands()
     let (learner, mut cfg) = trained(EnvKind::Cheetah, "planners");
     cfg.eval.steps = 40;
     cfg.eval.error_horizon = 4;
-    let roll = |cfg: &Config| {
+    let learned = Controller::Learned {
+        members: std::slice::from_ref(&learner),
+        rule: &learner.rule,
+    };
+    let roll = |cfg: &Config, controller: Controller| {
         let mut env = Env::new(EnvKind::Cheetah).unwrap();
         env.set_schedule(suite::test_task('a').unwrap().schedule);
-        run(
-            std::slice::from_ref(&learner),
-            &learner.rule,
-            &mut env,
-            &LoopConfig::test(cfg, cfg.eval.steps, 3),
-            |_, _| {},
-        )
-        .unwrap()
+        run(controller, &mut env, &LoopConfig::test(cfg, cfg.eval.steps, 3), |_, _| {}).unwrap()
     };
     for planner in PlannerKind::ALL {
         for refine in [false, true] {
             cfg.mpc.planner = planner;
             cfg.mpc.refine = refine;
-            let (a, b) = (roll(&cfg), roll(&cfg));
+            let (a, b) = (roll(&cfg, learned), roll(&cfg, learned));
             assert!(a.total_return.is_finite(), "{planner} refine {refine}");
             assert_eq!(a.total_return, b.total_return, "{planner} refine {refine}: seeded");
         }
     }
-    // With jerk limits no command moves faster than the velocity limit allows in one step.
+    // With jerk limits no command moves faster than the velocity limit allows in one step, for
+    // a learned model and MPC on the true model alike (one loop plans both).
     cfg.mpc.planner = PlannerKind::RandomShooting;
     cfg.mpc.refine = false;
     let velocity = 20.0;
-    cfg.mpc.filter = Some(adapt::config::FilterConfig {
-        velocity,
-        acceleration: 400.0,
-        jerk: 20_000.0,
-    });
-    let filtered = roll(&cfg);
     let dt = Env::new(EnvKind::Cheetah).unwrap().dt();
-    let mut fastest: f64 = 0.0;
-    for w in filtered.records.windows(2) {
-        for (u, v) in w[0].action.iter().zip(&w[1].action) {
-            fastest = fastest.max((v - u).abs() / dt);
-        }
+    let fastest = |r: &adapt::closed_loop::Rollout| {
+        r.records
+            .windows(2)
+            .flat_map(|w| {
+                w[0].action
+                    .iter()
+                    .zip(&w[1].action)
+                    .map(|(u, v)| (v - u).abs() / dt)
+                    .collect::<Vec<_>>()
+            })
+            .fold(0.0, f64::max)
+    };
+    for (name, controller) in [("learned", learned), ("true model", Controller::TrueModel)] {
+        cfg.mpc.filter = Some(adapt::config::FilterConfig {
+            velocity,
+            acceleration: 400.0,
+            jerk: 20_000.0,
+        });
+        let filtered = roll(&cfg, controller);
+        let fast = fastest(&filtered);
+        assert!(
+            fast <= velocity * 1.01,
+            "{name}: a command moved at {fast}/s, the limit is {velocity}"
+        );
+        cfg.mpc.filter = None;
+        let jumps = fastest(&roll(&cfg, controller));
+        assert!(
+            jumps > velocity * 2.0,
+            "{name}: random shooting alone jumps ({jumps}/s): the limit was tested"
+        );
+        // The true model measures no model error; a learned one does.
+        let errors = filtered.records.iter().filter(|r| r.pre_error.is_some()).count();
+        assert_eq!(errors > 0, name == "learned", "{name}: {errors} errors");
     }
-    assert!(
-        fastest <= velocity * 1.01,
-        "a command moved at {fastest}/s, the limit is {velocity}"
-    );
-    cfg.mpc.filter = None;
-    let unfiltered = roll(&cfg);
-    let jumps = unfiltered
-        .records
-        .windows(2)
-        .flat_map(|w| {
-            w[0].action
-                .iter()
-                .zip(&w[1].action)
-                .map(|(u, v)| (v - u).abs() / dt)
-                .collect::<Vec<_>>()
-        })
-        .fold(0.0, f64::max);
-    assert!(
-        jumps > velocity * 2.0,
-        "random shooting alone jumps ({jumps}/s): the limit was tested"
-    );
 }
 
 #[test]

@@ -41,26 +41,21 @@ fn the_eval_table_is_reproducible_and_normalized() {
     // A cached result altered on disk no longer matches its checksum: the eval names the file.
     let cached = rollouts.join("k-mb-0.json");
     let text = std::fs::read_to_string(&cached).unwrap();
-    let (key, rest) = text.split_once("\n---\n").unwrap();
-    let (value, _sum) = rest.rsplit_once("\n---\n").expect("a checksum");
-    let mut v: serde_json::Value = serde_json::from_str(value).unwrap();
-    v["ret"] = serde_json::json!(12345.0);
-    std::fs::write(&cached, format!("{key}\n---\n{v}\n---\n{_sum}")).unwrap();
+    let mut file: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(file["rollout"]["method"], "mb", "the file says what it holds");
+    file["outcome"]["ret"] = serde_json::json!(12345.0);
+    std::fs::write(&cached, file.to_string()).unwrap();
     let e = evaluate(&spec, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("k-mb-0.json") && e.contains("checksum"), "{e}");
-    // One written before checksums existed (key and value only) is used as it is, with a warning.
-    std::fs::write(&cached, format!("{key}\n---\n{v}")).unwrap();
-    let warnings = std::sync::Mutex::new(vec![]);
-    let third = evaluate(&spec, &|m| warnings.lock().unwrap().push(m.to_string())).unwrap();
-    assert_eq!(
-        third.iter().find(|c| c.method == Method::Mb).unwrap().returns[0],
-        12345.0
-    );
-    assert!(warnings
-        .lock()
-        .unwrap()
-        .iter()
-        .any(|m| m.contains("1 cached rollouts have no checksum")));
+    // A file of the text format before hashed keys is named, with the command that rewrites it.
+    std::fs::write(&cached, "env = \"arm\"\n---\n{\"ret\":1.0}").unwrap();
+    let e = evaluate(&spec, &|_| {}).unwrap_err().to_string();
+    assert!(e.contains("k-mb-0.json") && e.contains("--migrate-cache"), "{e}");
+    std::fs::write(&cached, &text).unwrap();
+    let third = evaluate(&spec, &|_| {}).unwrap();
+    for (a, b) in first.iter().zip(&third) {
+        assert_eq!(a.returns, b.returns, "{:?}", a.method);
+    }
     // Every rollout cached: the table is rebuilt without training (or loading) any model.
     std::fs::remove_dir_all(dir.join("models")).unwrap();
     let fourth = evaluate(&spec, &|_| {}).unwrap();
