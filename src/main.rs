@@ -5,6 +5,8 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+mod cli;
+
 use adapt::config::RuleKind;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -76,6 +78,9 @@ enum Imitate {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The resolved configuration and where each value comes from.
+    #[command(subcommand)]
+    Config(cli::config::ConfigCommand),
     /// Measure a workload (one JSON line with --json).
     #[command(subcommand)]
     Bench(Bench),
@@ -409,13 +414,7 @@ fn parse_env(s: &str) -> Result<EnvKind, String> {
 }
 
 fn parse_rule(s: &str) -> Result<RuleKind, String> {
-    match s {
-        "mb" => Ok(RuleKind::Mb),
-        "de" => Ok(RuleKind::De),
-        "gbac" => Ok(RuleKind::Gbac),
-        "rbac" => Ok(RuleKind::Rbac),
-        _ => Err(format!("unknown rule '{s}' (one of: mb, de, gbac, rbac)")),
-    }
+    s.parse()
 }
 
 fn print_rollouts(outcomes: &[run::RolloutOutcome], json: bool) {
@@ -431,7 +430,7 @@ fn print_rollout(o: &run::RolloutOutcome, json: bool, labelled: bool) {
     for f in &o.files {
         eprintln!("wrote {}", f.display());
     }
-    let rule = run::rule_name(o.rule);
+    let rule = o.rule.name();
     if json {
         let mut v = serde_json::json!({"return": ret, "pre_error_median": pre, "post_error_median": post});
         if labelled {
@@ -481,6 +480,7 @@ fn report(json: bool, value: serde_json::Value) {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
+        Command::Config(c) => cli::config::run(c)?,
         Command::Bench(Bench::Model { rows, net, run }) => {
             let mut w = ModelWorkload::new(rows, net.obs, net.act, &net.hidden);
             let t = bench::time(3, run.repeats, || w.run());

@@ -3,7 +3,7 @@
 use crate::video::{self, Recording};
 use crate::{plots, runlog};
 use adapt::closed_loop::{self, LoopConfig, Rollout};
-use adapt::config::{Config, RuleConfig, RuleKind};
+use adapt::config::{Config, Document, Overrides, PrecisionSetting, RuleConfig, RuleKind};
 use adapt::learner::{describe, Architecture, Learner};
 use adapt::runlock::RunLock;
 use anyhow::{bail, Context, Result};
@@ -36,25 +36,13 @@ pub fn train_config(
     rule: Option<RuleKind>,
     seed: Option<u64>,
 ) -> Result<Config> {
-    let mut cfg = match file {
-        Some(f) => Config::from_toml(
-            &std::fs::read_to_string(f).with_context(|| format!("read {}", f.display()))?,
-            &f.display().to_string(),
-        )?,
-        None => Config::preset(preset)?,
+    let overrides = Overrides {
+        env,
+        rule,
+        seed,
+        ..Overrides::default()
     };
-    let source = file.map_or_else(|| format!("preset {preset}"), |f| f.display().to_string());
-    if let Some(e) = env {
-        cfg.set("env", e.name(), &source)?;
-    }
-    if let Some(r) = rule {
-        let name = serde_json::to_value(r)?;
-        cfg.set("rule.kind", name.as_str().unwrap_or_default(), &source)?;
-    }
-    if let Some(s) = seed {
-        cfg.set("seed", s as i64, &source)?;
-    }
-    Ok(cfg)
+    Ok(Document::preset_or_file(preset, file)?.resolve(&overrides)?)
 }
 
 pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
@@ -228,7 +216,7 @@ struct Setup {
 
 fn setup(spec: &RolloutSpec) -> Result<Setup> {
     let (learner, ck) = Learner::load(&spec.checkpoint, None)?;
-    let mut cfg: Config = ck.meta("config")?;
+    let stored: Config = ck.meta("config")?;
     let task = match &spec.task {
         Some(t) => t.clone(),
         None => Task::unperturbed(learner.arch.env),
@@ -252,16 +240,26 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
         );
     }
     let env = task.env()?;
-    cfg.mpc.precision = match spec.precision {
+    let precision = match spec.precision {
         Some(Precision::Bf16) if !amx::available() => bail!("{}", NoAmx),
         Some(p) => p,
         // A checkpoint trained with bf16 planning still runs on a CPU without AMX, in f32.
-        None if cfg.mpc.precision == Precision::Bf16 && !amx::available() => {
+        None if stored.mpc.precision == PrecisionSetting::Bf16 && !amx::available() => {
             eprintln!("note: this CPU has no AMX tiles; planning in f32 instead of the checkpoint's bf16");
             Precision::F32
         }
-        None => cfg.mpc.precision,
+        None => stored.mpc.precision.on_this_cpu(),
     };
+    // The checkpoint's resolved config, re-resolved by the same pipeline with the flags on top;
+    // the run folder records the test budget it ran at.
+    let (candidates, horizon) = stored.test_budget();
+    let cfg = Document::of(&stored, &spec.checkpoint.display().to_string()).resolve(&Overrides {
+        precision: Some(precision),
+        planner: spec.planner,
+        candidates: Some(spec.budget.0.unwrap_or(candidates)),
+        horizon: Some(spec.budget.1.unwrap_or(horizon)),
+        ..Overrides::default()
+    })?;
     let steps = spec.steps.or(task.steps).unwrap_or(cfg.eval.steps);
     if steps <= cfg.eval.error_horizon {
         bail!(
@@ -269,10 +267,6 @@ fn setup(spec: &RolloutSpec) -> Result<Setup> {
             cfg.eval.error_horizon
         );
     }
-    cfg.mpc.planner = spec.planner.unwrap_or(cfg.mpc.planner);
-    let (candidates, horizon) = cfg.test_budget();
-    cfg.eval.candidates = Some(spec.budget.0.unwrap_or(candidates));
-    cfg.eval.horizon = Some(spec.budget.1.unwrap_or(horizon));
     let loop_cfg = LoopConfig::test(&cfg, steps, spec.seed);
     Ok(Setup {
         checkpoint: spec.checkpoint.clone(),
@@ -374,7 +368,7 @@ fn write_run(
         loop_cfg.planner,
         loop_cfg.candidates,
         loop_cfg.horizon,
-        s.cfg.mpc.precision,
+        s.loop_cfg.precision,
         if loop_cfg.refine { " with QP refinement" } else { "" },
         rollout.total_return,
         rollout.pre_error_median().unwrap_or(f64::NAN),
@@ -442,7 +436,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
         let dir = if rules.len() == 1 {
             spec.out.clone()
         } else {
-            spec.out.join(rule_name(rule.kind))
+            spec.out.join(rule.kind.name())
         };
         let mut files = write_run(&dir, &s, rule, &rollout, &recording, std::mem::take(&mut frames[i]))?;
         if spec.video.is_some() && i == 0 {
@@ -514,10 +508,7 @@ fn rule_label(kind: RuleKind) -> &'static str {
 
 /// A rule's name on the command line (`mb`, `de`, `gbac`, `rbac`).
 pub fn rule_name(kind: RuleKind) -> String {
-    serde_json::to_value(kind)
-        .ok()
-        .and_then(|v| v.as_str().map(String::from))
-        .unwrap_or_default()
+    kind.name().to_string()
 }
 
 /// `limber errors RUN`: the plots and CSV from a run folder's `rollout.mcap`.
@@ -619,17 +610,14 @@ pub fn eval_spec(args: &EvalArgs) -> Result<adapt::eval::EvalSpec> {
         .map(|m| m.parse::<adapt::eval::Method>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(anyhow::Error::msg)?;
-    let source = args.config.as_ref().map_or_else(
-        || format!("preset {}", args.preset),
-        |f| format!("config {}", f.display()),
-    );
-    let mut config = train_config(&args.preset, args.config.as_deref(), None, None, args.seed)?;
-    if let Some(p) = args.planner {
-        config.set("mpc.planner", p.name(), "--planner")?;
-    }
+    let document = Document::preset_or_file(&args.preset, args.config.as_deref())?;
     Ok(adapt::eval::EvalSpec {
-        config,
-        source,
+        document,
+        overrides: Overrides {
+            seed: args.seed,
+            planner: args.planner,
+            ..Overrides::default()
+        },
         tasks,
         methods,
         seeds: args.seeds,
@@ -663,6 +651,7 @@ pub fn eval_files_locked(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_
     let progress = |m: &str| bar.suspend(|| eprintln!("{m}"));
     let cells = adapt::eval::evaluate(spec, &progress)?;
     bar.finish_and_clear();
+    let base = spec.document.resolve(&spec.overrides)?;
     let table = adapt::eval::markdown(&cells, &spec.methods);
     let errors = adapt::eval::error_markdown(&cells, &spec.methods);
     let letters: String = spec
@@ -680,10 +669,10 @@ pub fn eval_files_locked(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_
         "# Evaluation\n\nCommand: `limber eval {tasks} --methods {} --seeds {} --seed {}` with {} ({:.0} s). Each cell: mean return over seeds ± the half-width of its 95% interval (normalized: MB oracle = 1, worst method = 0).\n\n{table}\nMedian {}-step model error over the seeds, pre-update → post-update (✗: not lower after adapting):\n\n{errors}",
         methods.join(","),
         spec.seeds,
-        spec.config.seed,
-        spec.source,
+        base.seed,
+        spec.document.source(),
         clock.elapsed().as_secs_f64(),
-        spec.config.eval.error_horizon,
+        base.eval.error_horizon,
     );
     write(&spec.dir.join("eval.md"), &md)?;
     let value = serde_json::to_value(&cells)?;

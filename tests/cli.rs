@@ -442,3 +442,72 @@ fn dynamic_evaluation_of_a_context_model_needs_its_own_step() {
     let (ok, _, err) = run(&["--alpha", "0.01"]);
     assert!(ok, "{err}");
 }
+
+#[test]
+fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
+    let (ok, shown, err) = limber(&[
+        "config", "show", "--preset", "standard", "--env", "ant", "--rule", "gbac",
+    ]);
+    assert!(ok, "{err}");
+    let line = |key: &str| {
+        shown
+            .lines()
+            .find(|l| l.starts_with(&format!("{key} = ")))
+            .unwrap_or_else(|| panic!("no {key} in\n{shown}"))
+            .to_string()
+    };
+    assert!(line("alpha").contains("0.001") && line("alpha").ends_with("# per_env.ant"));
+    assert!(line("kind").contains("gbac") && line("kind").ends_with("# flag"));
+    assert!(line("prior_weight").contains("1.0") && line("prior_weight").ends_with("# per_env.ant"));
+    assert!(line("lr").ends_with("# preset standard") && line("patience").ends_with("# default"));
+    assert!(shown.contains("\"auto\" is decided when a run starts"));
+    // RBAC's own table on the cheetah; GBAC's prior term is not RBAC's.
+    let (_, rbac, _) = limber(&[
+        "config", "show", "--preset", "standard", "--task", "a", "--rule", "rbac",
+    ]);
+    assert!(rbac
+        .lines()
+        .any(|l| l.starts_with("meta_batch = 64") && l.ends_with("# per_rule.rbac")));
+    // The same inputs resolve to the same config on the command line, in the eval (the model it
+    // trains for the ant's GBAC rows) and in training.
+    let (ok, toml, _) = limber(&[
+        "config", "show", "--preset", "standard", "--env", "ant", "--rule", "gbac", "--toml",
+    ]);
+    assert!(ok);
+    let cli = adapt::config::Config::from_toml(&toml, "stdout")
+        .unwrap()
+        .for_this_cpu();
+    let spec = limber::run::eval_spec(&limber::run::EvalArgs {
+        preset: "standard".into(),
+        config: None,
+        planner: None,
+        tasks: Some("h".into()),
+        task_files: vec![],
+        methods: vec!["gbac".into()],
+        seeds: 1,
+        seed: None,
+        out: std::env::temp_dir().join("limber-config-show"),
+    })
+    .unwrap();
+    let eval = spec
+        .jobs_plan()
+        .unwrap()
+        .model("ant-gbac")
+        .unwrap()
+        .expect("a model")
+        .config;
+    let train = limber::run::train_config(
+        "standard",
+        None,
+        Some(envs::EnvKind::Ant),
+        Some(adapt::config::RuleKind::Gbac),
+        None,
+    )
+    .unwrap()
+    .for_this_cpu();
+    assert_eq!(cli.to_toml(), eval.to_toml());
+    assert_eq!(cli.to_toml(), train.to_toml());
+    // A bad flag value is one line naming it.
+    let (ok, _, err) = limber(&["config", "show", "--rule", "gbca"]);
+    assert!(!ok && err.contains("unknown rule 'gbca'"), "{err}");
+}

@@ -68,7 +68,7 @@ fn mutate_text(seed: &str, m: &Mutation) -> String {
     String::from_utf8(bytes).unwrap()
 }
 
-const CONFIG: &str = include_str!("../configs/standard.toml");
+const CONFIG: &str = adapt::config::STANDARD;
 const TASK: &str = include_str!("../configs/tasks/cheetah-training.toml");
 const SWITCH_TASK: &str = "env = \"cheetah\"\nsteps = 100\n[schedule]\nschedule = \"switch\"\nat = 30\nbefore = { kind = \"none\" }\nafter = { kind = \"disabled_joint\", joint = 1 }\n";
 

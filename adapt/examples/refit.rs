@@ -7,7 +7,7 @@
 //! Prints one JSON line (validation loss, median K-step errors before and after adapting on the
 //! validation paths, seconds) and writes `checkpoint.safetensors` into the output folder, for
 //! `limber rollout --checkpoint` and `scripts/validate.sh`.
-use adapt::config::Config;
+use adapt::config::{Document, Overrides};
 use adapt::learner::Learner;
 use adapt::train::{architecture, collected, split_validation, validation_errors, CHECKPOINT};
 use rand::SeedableRng;
@@ -20,12 +20,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let run = Path::new(run);
     let source = run.join("config.toml");
-    let mut cfg = Config::from_toml(&std::fs::read_to_string(&source)?, &source.display().to_string())?;
+    let mut doc = Document::load(&source)?;
     for o in overrides {
         let (key, value) = o.split_once('=').ok_or_else(|| format!("{o}: not KEY=VALUE"))?;
         let value: toml::Table = toml::from_str(&format!("v = {value}"))?;
-        cfg.set(key, value["v"].clone(), "the command line")?;
+        doc.set(key, value["v"].clone());
     }
+    let cfg = doc.resolve(&Overrides::default())?;
     let data = collected(run)?;
     let (fitted, validation) = split_validation(&data, cfg.train.validation_every);
     let clock = std::time::Instant::now();

@@ -48,7 +48,7 @@ impl LoopConfig {
             window: cfg.train.m,
             error_horizon: 0,
             seed,
-            precision: cfg.mpc.precision,
+            precision: cfg.mpc.precision.on_this_cpu(),
             planner: cfg.mpc.planner,
             refine: cfg.mpc.refine,
             filter: cfg.mpc.filter.clone(),
@@ -192,7 +192,10 @@ pub enum Controller<'a> {
     /// Learned models — one, or an ensemble of MLPs whose predictions are averaged — adapted by
     /// `rule` at every step from θ* on the newest window (the K-step errors are in the first
     /// member's units).
-    Learned { members: &'a [Learner], rule: &'a RuleConfig },
+    Learned {
+        members: &'a [Learner],
+        rule: &'a RuleConfig,
+    },
     /// MPC with the true MuJoCo model, the env's own model and state at every step (the thesis'
     /// reference row); it measures no model error.
     TrueModel,

@@ -157,6 +157,8 @@ pub fn train(
 ) -> Result<Learner, TrainError> {
     // Held until training returns: a second writer of `dir` is refused, naming this process.
     let _lock = crate::runlock::RunLock::acquire(dir)?;
+    // "auto" precision is decided now, and the run folder and checkpoint record the choice.
+    let cfg = &cfg.for_this_cpu();
     cfg.check_hardware(&dir.join("config.toml").display().to_string())?;
     // An oracle trains on its task's env (a user's MJCF too), everyone else on the built-in one.
     let task = cfg.train.task.as_ref().and_then(|t| t.task());
@@ -301,7 +303,7 @@ pub fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Opt
                 .map(move |t| (p, t))
         })
         .collect();
-    let prior = learner.planning(&learner.params, cfg.mpc.precision);
+    let prior = learner.planning(&learner.params, cfg.mpc.precision.on_this_cpu());
     let std = &learner.norms.obs.std;
     let errors: Vec<(f64, f64)> = starts
         .par_iter()
@@ -312,7 +314,7 @@ pub fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Opt
             let window = path.transitions(t - m, m, o, a);
             let adapted = match (&prior, &mut ws) {
                 (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, &window)),
-                _ => learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision),
+                _ => learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision.on_this_cpu()),
             };
             (pre, k_step_error(&adapted, &mut ws, path, t, k, std))
         })

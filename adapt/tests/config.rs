@@ -1,33 +1,40 @@
 //! Presets and per-env settings: each env gets its own values, overrides hold across envs, and a
 //! bad key or value is one line naming it and where it is.
 
-use adapt::config::Config;
+use adapt::config::{Config, Document, Overrides, RuleKind};
 use envs::EnvKind;
 use mpc::PlannerKind;
 
 #[test]
 fn standard_resolves_the_thesis_values_per_env() {
+    let doc = Document::preset("standard").unwrap();
+    let resolve = |o: Overrides| doc.resolve(&o).unwrap();
+    let rule = |rule: RuleKind, env: EnvKind| Overrides {
+        rule: Some(rule),
+        ..Overrides::env(env)
+    };
     let cheetah = Config::preset("standard").unwrap();
+    assert_eq!(cheetah.to_toml(), resolve(Overrides::default()).to_toml());
     assert_eq!(cheetah.env, EnvKind::Cheetah);
     assert_eq!((cheetah.rule.alpha, cheetah.train.m, cheetah.train.k), (0.01, 16, 16));
     assert_eq!(cheetah.test_budget(), (2500, 15));
     assert_eq!((cheetah.mpc.candidates, cheetah.mpc.horizon), (1000, 10));
-    let ant = cheetah.for_env(EnvKind::Ant, "test").unwrap();
+    let ant = resolve(Overrides::env(EnvKind::Ant));
     assert_eq!(
         (ant.rule.alpha, ant.train.m, ant.train.k, ant.train.steps),
         (0.001, 16, 10, 500)
     );
     assert_eq!(ant.test_budget(), (1000, 15));
     assert!(ant.model.blind.contains(&"qpos:root:y".to_string()));
-    let arm = ant.for_env(EnvKind::Arm, "test").unwrap();
+    let arm = resolve(Overrides::env(EnvKind::Arm));
     assert_eq!((arm.rule.alpha, arm.train.m, arm.train.k), (0.001, 16, 32));
     assert!(arm.model.blind.is_empty());
     // Back to an env without a per-env table: the shared values, not the ant's or arm's.
-    let slope = arm.for_env(EnvKind::CheetahSlope, "test").unwrap();
+    let slope = resolve(Overrides::env(EnvKind::CheetahSlope));
     assert_eq!((slope.rule.alpha, slope.train.k, slope.train.steps), (0.01, 16, 1000));
     assert_eq!(slope.model.blind, ["com:torso:x"]);
     // The cheetah's 4-step loss holds on the pier, not on the slopes, and not its recency weight.
-    let pier = arm.for_env(EnvKind::CheetahPier, "test").unwrap();
+    let pier = resolve(Overrides::env(EnvKind::CheetahPier));
     assert_eq!((pier.rule.loss_steps, slope.rule.loss_steps), (4, 0));
     assert_eq!(pier.train.recent_weight, slope.train.recent_weight);
     assert_ne!(
@@ -39,46 +46,64 @@ fn standard_resolves_the_thesis_values_per_env() {
         (cheetah.rule.prior_weight, ant.rule.prior_weight, arm.rule.prior_weight),
         (0.0, 1.0, 1.0)
     );
-    let mut ant_mb = ant.clone();
-    ant_mb.set("rule.kind", "mb", "test").unwrap();
-    assert_eq!(ant_mb.rule.prior_weight, 0.0);
+    assert_eq!(resolve(rule(RuleKind::Mb, EnvKind::Ant)).rule.prior_weight, 0.0);
     // So is its context step: an MB run and GBAC's other rules' rollouts do not depend on it.
-    let mut context = cheetah.clone();
-    context.set("rule.context", 8i64, "test").unwrap();
-    assert_eq!(
-        (context.rule.context, context.without_gbac_settings().rule.context),
-        (8, 0)
-    );
-    context.set("rule.kind", "mb", "test").unwrap();
-    assert_eq!(context.rule.context, 0);
+    let mut context = doc.clone();
+    context.set("rule.context", 8i64);
+    let gbac = context.resolve(&Overrides::default()).unwrap();
+    assert_eq!((gbac.rule.context, gbac.without_gbac_settings().rule.context), (8, 0));
+    let mb = context.resolve(&rule(RuleKind::Mb, EnvKind::Cheetah)).unwrap();
+    assert_eq!(mb.rule.context, 0);
     // The cheetah's 4-step loss is GBAC's and RBAC's, not the ant's; a rule's own table overrides
     // the env's; MB never carries it.
-    let mut rbac = cheetah.clone();
-    assert_eq!(rbac.rule.loss_steps, 4);
-    rbac.set("rule.kind", "rbac", "test").unwrap();
-    assert_eq!(rbac.rule.loss_steps, 4);
-    assert_eq!(rbac.for_env(EnvKind::Ant, "test").unwrap().rule.loss_steps, 0);
-    rbac.set("per_rule.rbac.rule.loss_steps", 8i64, "test").unwrap();
-    assert_eq!(rbac.rule.loss_steps, 8);
-    rbac.set("rule.kind", "mb", "test").unwrap();
-    assert_eq!(rbac.rule.loss_steps, 0);
+    assert_eq!(cheetah.rule.loss_steps, 4);
+    assert_eq!(resolve(rule(RuleKind::Rbac, EnvKind::Cheetah)).rule.loss_steps, 4);
+    assert_eq!(resolve(rule(RuleKind::Rbac, EnvKind::Ant)).rule.loss_steps, 0);
+    let mut rbac = doc.clone();
+    rbac.set("per_rule.rbac.rule.loss_steps", 8i64);
+    let resolve = |o: Overrides| rbac.resolve(&o).unwrap();
+    assert_eq!(resolve(rule(RuleKind::Rbac, EnvKind::Cheetah)).rule.loss_steps, 8);
+    assert_eq!(resolve(rule(RuleKind::Mb, EnvKind::Cheetah)).rule.loss_steps, 0);
 }
 
 #[test]
 fn an_override_holds_for_every_env_and_env_picks_its_table() {
-    let mut cfg = Config::preset("standard").unwrap();
-    cfg.set("mpc.planner", "icem", "--planner").unwrap();
-    cfg.set("seed", 7i64, "--seed").unwrap();
-    let ant = cfg.for_env(EnvKind::Ant, "test").unwrap();
+    let doc = Document::preset("standard").unwrap();
+    let flags = Overrides {
+        planner: Some(PlannerKind::Icem),
+        seed: Some(7),
+        ..Overrides::default()
+    };
+    let ant = doc
+        .resolve(&Overrides {
+            env: Some(EnvKind::Ant),
+            ..flags.clone()
+        })
+        .unwrap();
     assert_eq!(
         (ant.mpc.planner, ant.seed, ant.rule.alpha),
         (PlannerKind::Icem, 7, 0.001)
     );
-    cfg.set("env", "arm", "--env").unwrap();
+    let cfg = doc
+        .resolve(&Overrides {
+            env: Some(EnvKind::Arm),
+            ..flags
+        })
+        .unwrap();
     assert_eq!((cfg.env, cfg.train.k, cfg.seed), (EnvKind::Arm, 32, 7));
-    // The resolved config written to a run folder reads back to itself.
+    // The resolved config written to a run folder (or a checkpoint) reads back to itself, by the
+    // same pipeline, and takes flags on top.
     let again = Config::from_toml(&cfg.to_toml(), "config.toml").unwrap();
     assert_eq!(again.to_toml(), cfg.to_toml());
+    let stored = Document::of(&cfg, "checkpoint");
+    assert_eq!(stored.resolve(&Overrides::default()).unwrap().to_toml(), cfg.to_toml());
+    let faster = stored
+        .resolve(&Overrides {
+            candidates: Some(100),
+            ..Overrides::default()
+        })
+        .unwrap();
+    assert_eq!((faster.test_budget().0, faster.train.k), (100, 32));
 }
 
 #[test]
@@ -103,14 +128,19 @@ fn bad_keys_and_values_name_themselves_and_the_file() {
 
 #[test]
 fn a_rule_picks_its_per_rule_table_for_every_env() {
-    let mut cfg = Config::preset("standard").unwrap();
-    assert_eq!(cfg.train.meta_batch, 16);
-    cfg.set("rule.kind", "rbac", "--rule").unwrap();
-    assert_eq!(cfg.train.meta_batch, 64);
-    let ant = cfg.for_env(EnvKind::Ant, "test").unwrap();
+    let doc = Document::preset("standard").unwrap();
+    let with = |rule: RuleKind, env: EnvKind| {
+        doc.resolve(&Overrides {
+            rule: Some(rule),
+            ..Overrides::env(env)
+        })
+        .unwrap()
+    };
+    assert_eq!(Config::preset("standard").unwrap().train.meta_batch, 16);
+    assert_eq!(with(RuleKind::Rbac, EnvKind::Cheetah).train.meta_batch, 64);
+    let ant = with(RuleKind::Rbac, EnvKind::Ant);
     assert_eq!((ant.train.meta_batch, ant.train.k), (64, 10));
-    cfg.set("rule.kind", "mb", "--rule").unwrap();
-    assert_eq!(cfg.train.meta_batch, 16);
+    assert_eq!(with(RuleKind::Mb, EnvKind::Cheetah).train.meta_batch, 16);
     let e = Config::from_toml(
         &format!(
             "{}\n[per_rule.rbac.train]\nmeta_bach = 3\n",
@@ -125,7 +155,7 @@ fn a_rule_picks_its_per_rule_table_for_every_env() {
 
 #[test]
 fn values_outside_their_range_are_refused_with_name_value_and_range() {
-    let quick = include_str!("../../configs/quick.toml");
+    let quick = adapt::config::QUICK;
     let with = |key: &str, value: &str| {
         let mut doc: toml::Table = toml::from_str(quick).unwrap();
         let (table, field) = key.split_once('.').unwrap();
@@ -203,10 +233,10 @@ fn test_time_adaptation_overrides_the_rule_and_no_model() {
         Config::preset("quick").unwrap().to_toml()
     );
     // standard's arm adapts at test time with a step of its own; the ant with its training one.
-    let std = Config::preset("standard").unwrap();
-    let arm = std.for_env(EnvKind::Arm, "standard").unwrap();
+    let std = Document::preset("standard").unwrap();
+    let arm = std.resolve(&Overrides::env(EnvKind::Arm)).unwrap();
     assert_eq!((arm.rule.alpha, arm.test_rule(&arm.rule).alpha), (0.001, 0.01));
-    let ant = std.for_env(EnvKind::Ant, "standard").unwrap();
+    let ant = std.resolve(&Overrides::env(EnvKind::Ant)).unwrap();
     assert_eq!(ant.test_rule(&ant.rule).alpha, 0.001);
     // MB+DE keeps the step it is defined with.
     let de = adapt::config::RuleConfig {

@@ -2,7 +2,7 @@
 //! checkpoints and resume, bad input.
 
 use adapt::closed_loop::{run, Controller, LoopConfig};
-use adapt::config::{Config, RuleKind};
+use adapt::config::{Config, PrecisionSetting, RuleKind};
 use adapt::learner::Learner;
 use adapt::train::{train, CHECKPOINT};
 use dynamics::infer::Precision;
@@ -129,13 +129,23 @@ fn an_unknown_config_key_is_an_error_naming_it() {
     assert_eq!(Config::preset("paper").unwrap().model.hidden, vec![512, 512, 512]);
     // Precision: f32 unless asked; a wrong value names the choices; a bf16 config reads on any
     // CPU (its cached results too), and a run planning in bf16 needs AMX.
-    assert_eq!(Config::preset("quick").unwrap().mpc.precision, Precision::F32);
+    assert_eq!(Config::preset("quick").unwrap().mpc.precision, PrecisionSetting::F32);
+    // "auto" stays "auto" in the config; a run decides it (bf16 only where AMX is).
+    let auto = Config::preset("standard").unwrap();
+    assert_eq!(auto.mpc.precision, PrecisionSetting::Auto);
+    let run = auto.for_this_cpu();
+    let chosen = if amx::available() {
+        PrecisionSetting::Bf16
+    } else {
+        PrecisionSetting::F32
+    };
+    assert_eq!(run.mpc.precision, chosen);
     let with =
         |p: &str| include_str!("small.toml").replace("horizon = 5", &format!("horizon = 5\nprecision = \"{p}\""));
     let e = Config::from_toml(&with("fp8"), "my.toml").err().unwrap().to_string();
     assert!(e.contains("fp8") && e.contains("bf16"), "{e}");
     let cfg = Config::from_toml(&with("bf16"), "my.toml").unwrap();
-    assert_eq!(cfg.mpc.precision, Precision::Bf16);
+    assert_eq!(cfg.mpc.precision, PrecisionSetting::Bf16);
     match cfg.check_hardware("my.toml") {
         Ok(()) => assert!(amx::available()),
         Err(e) => assert!(!amx::available() && e.to_string().contains("mpc.precision"), "{e}"),
@@ -179,7 +189,7 @@ fn rbac_hidden_state_lowers_the_model_error_after_warm_up() {
     // Planned in bf16 (AMX), the hidden state still carries what the window taught it.
     if amx::available() {
         let mut bf16 = cfg.clone();
-        bf16.mpc.precision = Precision::Bf16;
+        bf16.mpc.precision = PrecisionSetting::Bf16;
         let (pre, post, _) = medians(&loaded, &bf16, suite::test_task('a').unwrap().schedule, 1);
         assert!(
             post < pre,
@@ -201,7 +211,13 @@ fn every_planner_runs_in_the_closed_loop_seeded_and_the_filter_limits_commands()
     let roll = |cfg: &Config, controller: Controller| {
         let mut env = Env::new(EnvKind::Cheetah).unwrap();
         env.set_schedule(suite::test_task('a').unwrap().schedule);
-        run(controller, &mut env, &LoopConfig::test(cfg, cfg.eval.steps, 3), |_, _| {}).unwrap()
+        run(
+            controller,
+            &mut env,
+            &LoopConfig::test(cfg, cfg.eval.steps, 3),
+            |_, _| {},
+        )
+        .unwrap()
     };
     for planner in PlannerKind::ALL {
         for refine in [false, true] {

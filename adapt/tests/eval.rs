@@ -1,20 +1,26 @@
 //! `limber eval`'s table: reproducible for a seed, normalized as the thesis does.
 
-use adapt::config::Config;
+use adapt::config::{Config, Document, Overrides};
 use adapt::eval::{evaluate, markdown, EvalSpec, EvalTask, Method};
+
+/// The tests' small config, trained for two iterations at a small planning budget.
+fn small() -> Document {
+    let mut doc = Document::parse(include_str!("small.toml"), "small.toml").unwrap();
+    doc.set("train.iterations", 2i64);
+    doc.set("mpc.candidates", 50i64);
+    doc.set("mpc.horizon", 3i64);
+    doc
+}
 
 #[test]
 fn the_eval_table_is_reproducible_and_normalized() {
-    let mut config = Config::from_toml(include_str!("small.toml"), "small.toml").unwrap();
-    // Through the document, so the values hold for every env the eval resolves the config for.
-    config.set("train.iterations", 2i64, "test").unwrap();
-    config.set("mpc.candidates", 50i64, "test").unwrap();
-    config.set("mpc.horizon", 3i64, "test").unwrap();
+    // In the document, so the values hold for every env and rule the eval resolves it for.
+    let document = small();
     let dir = std::env::temp_dir().join(format!("limber-eval-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let spec = EvalSpec {
-        config,
-        source: "small.toml".into(),
+        document,
+        overrides: Overrides::default(),
         tasks: vec![EvalTask::builtin('k').unwrap()],
         methods: vec![Method::Mb, Method::Gbac, Method::MbOracle, Method::TrueModel],
         seeds: 2,
@@ -64,11 +70,11 @@ fn the_eval_table_is_reproducible_and_normalized() {
         assert_eq!(a.returns, b.returns);
     }
     // GBAC's prior weight changes GBAC's model and rollouts alone: every other rollout stays cached.
-    let mut weighted = spec.config.clone();
-    weighted.set("rule.prior_weight", 1.0, "test").unwrap();
+    let mut weighted = spec.document.clone();
+    weighted.set("rule.prior_weight", 1.0);
     let changed = EvalSpec {
-        config: weighted,
-        source: spec.source.clone(),
+        document: weighted,
+        overrides: Overrides::default(),
         tasks: spec.tasks.clone(),
         methods: spec.methods.clone(),
         seeds: spec.seeds,
@@ -109,13 +115,9 @@ fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
         "env = \"arm\"\nsteps = 40\n[schedule]\nschedule = \"fixed\"\nkind = \"object_force\"\ng = 1.5\n",
     )
     .unwrap();
-    let mut config = Config::from_toml(include_str!("small.toml"), "small.toml").unwrap();
-    config.set("train.iterations", 2i64, "test").unwrap();
-    config.set("mpc.candidates", 50i64, "test").unwrap();
-    config.set("mpc.horizon", 3i64, "test").unwrap();
     let spec = EvalSpec {
-        config,
-        source: "small.toml".into(),
+        document: small(),
+        overrides: Overrides::default(),
         tasks: vec![EvalTask::from_file(&file).unwrap()],
         methods: vec![Method::Mb, Method::MbOracle, Method::TrueModel],
         seeds: 1,

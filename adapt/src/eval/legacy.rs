@@ -5,7 +5,7 @@
 
 use super::{cache, rollout_key, EvalError, EvalTask, Method, Outcome};
 use crate::closed_loop::LoopConfig;
-use crate::config::Config;
+use crate::config::{Document, Overrides};
 use dynamics::infer::Precision;
 use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
@@ -93,8 +93,8 @@ fn rewrite(path: &Path, text: &str) -> Result<String, EvalError> {
             rollout_key(None, method, &task, run)?
         }
         _ => {
-            let config = Config::from_toml(head.trim_end(), &path.display().to_string())?;
-            rollout_key(Some(&config), method, &task, run)?
+            let doc = Document::parse(head.trim_end(), &path.display().to_string())?;
+            rollout_key(Some((&doc, &Overrides::default())), method, &task, run)?
         }
     };
     Ok(cache::file_text(&new_key, &outcome))

@@ -12,7 +12,7 @@ pub use legacy::migrate;
 pub use table::{ci95, error_markdown, label, markdown};
 
 use crate::closed_loop::{median, run, Controller, LoopConfig};
-use crate::config::{Config, ConfigError, RuleKind, TrainTask};
+use crate::config::{Config, ConfigError, Document, Overrides, RuleKind, TrainTask};
 use crate::learner::Learner;
 use crate::train::{train, TrainError};
 use dynamics::infer::Precision;
@@ -157,10 +157,10 @@ pub struct Cell {
 }
 
 pub struct EvalSpec {
-    /// The preset every model is trained with (its `env` and `rule` are set per model).
-    pub config: Config,
-    /// Where the config came from (a preset's name or a file), for the report.
-    pub source: String,
+    /// The preset or file every model's config is resolved from, for its env and rule.
+    pub document: Document,
+    /// Set over the document for every model and rollout (seed, planner, ...).
+    pub overrides: Overrides,
     pub tasks: Vec<EvalTask>,
     pub methods: Vec<Method>,
     pub seeds: usize,
@@ -176,31 +176,36 @@ fn rule_of(method: Method) -> RuleKind {
     }
 }
 
-/// The config the model of `method` trains with on `task`, from the task env's `config`; none for
-/// the true model.
-fn model_config(config: &Config, method: Method, task: &EvalTask) -> Result<Option<Config>, EvalError> {
+/// The config the model of `method` trains with on `task`: the document resolved for the task's
+/// env and the method's rule (and, for the oracle, the task itself); none for the true model.
+fn model_config(
+    doc: &Document,
+    overrides: &Overrides,
+    method: Method,
+    task: &EvalTask,
+) -> Result<Option<Config>, EvalError> {
     if method == Method::TrueModel {
         return Ok(None);
     }
-    let mut config = config.clone();
-    let kind = serde_json::to_value(rule_of(method)).expect("a rule serializes");
-    config.set("rule.kind", kind.as_str().unwrap_or_default(), "eval")?;
-    if method == Method::MbOracle {
-        config.train.task = Some(task.train_task());
-    }
-    Ok(Some(config))
+    let overrides = Overrides {
+        env: Some(task.task.env),
+        rule: Some(rule_of(method)),
+        task: (method == Method::MbOracle).then(|| task.train_task()),
+        ..overrides.clone()
+    };
+    Ok(Some(doc.resolve(&overrides)?.for_this_cpu()))
 }
 
-/// What determines a rollout of `method` on `task` with the task env's `config` (none: only for
-/// the true model): the model's training config, the rule it adapts with at test time, the loop.
+/// What determines a rollout of `method` on `task` with the models of `doc` (none: only for the
+/// true model): the model's training config, the rule it adapts with at test time, the loop.
 fn rollout_key(
-    config: Option<&Config>,
+    doc: Option<(&Document, &Overrides)>,
     method: Method,
     task: &EvalTask,
     run: LoopConfig,
 ) -> Result<RolloutKey, EvalError> {
-    let model = match config {
-        Some(config) => model_config(config, method, task)?,
+    let model = match doc {
+        Some((doc, overrides)) => model_config(doc, overrides, method, task)?,
         None if method == Method::TrueModel => None,
         None => {
             return Err(EvalError::Spec(format!(
@@ -314,7 +319,13 @@ impl EvalSpec {
         }
         let configs: Vec<Config> = tasks
             .iter()
-            .map(|t| self.config.for_env(t.task.env, "eval config"))
+            .map(|t| {
+                let overrides = Overrides {
+                    env: Some(t.task.env),
+                    ..self.overrides.clone()
+                };
+                Ok::<_, ConfigError>(self.document.resolve(&overrides)?.for_this_cpu())
+            })
             .collect::<Result<_, _>>()?;
         let mut plan = Plan {
             spec: self,
@@ -344,7 +355,7 @@ impl Plan<'_> {
         LoopConfig::test(
             &self.configs[t],
             self.spec.tasks[t].task.steps(),
-            self.spec.config.seed * 1000 + seed,
+            self.configs[t].seed * 1000 + seed,
         )
     }
 
@@ -352,24 +363,27 @@ impl Plan<'_> {
     /// learned method shares one model per env and rule.
     fn model_job(&self, t: usize, method: Method) -> Result<Option<ModelJob>, EvalError> {
         let task = &self.spec.tasks[t];
-        Ok(model_config(&self.configs[t], method, task)?.map(|config| {
-            let name = match method {
-                Method::MbOracle => format!("oracle-{}", task.id),
-                _ => format!(
-                    "{}-{}",
-                    task.task.env,
-                    serde_json::to_value(config.rule.kind).unwrap().as_str().unwrap_or("")
-                ),
-            };
-            ModelJob { name, config }
-        }))
+        Ok(
+            model_config(&self.spec.document, &self.spec.overrides, method, task)?.map(|config| {
+                let name = match method {
+                    Method::MbOracle => format!("oracle-{}", task.id),
+                    _ => format!("{}-{}", task.task.env, config.rule.kind),
+                };
+                ModelJob { name, config }
+            }),
+        )
     }
 
     fn rollout_job(&self, t: usize, method: Method, seed: u64) -> Result<RolloutJob, EvalError> {
         let task = &self.spec.tasks[t];
         let loop_cfg = self.loop_cfg(t, seed);
         let file = Path::new("rollouts").join(format!("{}-{}-{}.json", task.id, method.name(), loop_cfg.seed));
-        let key = rollout_key(Some(&self.configs[t]), method, task, loop_cfg)?;
+        let key = rollout_key(
+            Some((&self.spec.document, &self.spec.overrides)),
+            method,
+            task,
+            loop_cfg,
+        )?;
         Ok(RolloutJob {
             task: t,
             method,
@@ -436,7 +450,10 @@ impl Plan<'_> {
                 rule,
             },
             (Some(_), None) => {
-                return Err(EvalError::Spec(format!("rollout of {} needs its model", job.method.name())));
+                return Err(EvalError::Spec(format!(
+                    "rollout of {} needs its model",
+                    job.method.name()
+                )));
             }
         };
         let r = run(controller, &mut env, &key.run, |_, _| {})?;
@@ -525,10 +542,9 @@ impl Plan<'_> {
 /// missing rollout needs: a table whose rollouts are all cached is rebuilt without any.
 pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<Cell>, EvalError> {
     let plan = spec.plan()?;
-    if !plan.missing().is_empty() {
-        for c in &plan.configs {
-            c.check_hardware(&spec.source)?;
-        }
+    // Learned models plan in the config's arithmetic; MPC on the true model simulates in f64.
+    for job in plan.missing().iter().filter(|j| j.model.is_some()) {
+        plan.configs[job.task].check_hardware(spec.document.source())?;
     }
     let mut models: Vec<(String, Learner)> = vec![];
     for job in plan.models()? {

@@ -1,18 +1,18 @@
-//! Run configuration: TOML presets (`configs/quick.toml`, `configs/standard.toml`,
-//! `configs/paper.toml`) and user files. Per-env settings sit in `[per_env.NAME]` tables whose
-//! keys override the top-level ones for that env. An unknown key is an error naming it and where
-//! it is.
+//! Run configuration: the resolved [`Config`] every run takes, its validation, and (in
+//! [`resolve`]) the one pipeline that makes it from a TOML preset (`adapt/presets/`) or a user's
+//! file: per-env settings in `[per_env.NAME]` tables and per-rule ones in `[per_rule.RULE]`
+//! override the top-level keys for that env or rule, then typed overrides. An unknown key is an
+//! error naming it and where it is.
+
+mod resolve;
+
+pub use resolve::{annotated, Document, Origins, Overrides, PAPER, QUICK, STANDARD};
 
 use dynamics::infer::Precision;
 use dynamics::meta::Order;
 use envs::EnvKind;
 use mpc::PlannerKind;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-
-pub const QUICK: &str = include_str!("../../configs/quick.toml");
-pub const STANDARD: &str = include_str!("../../configs/standard.toml");
-pub const PAPER: &str = include_str!("../../configs/paper.toml");
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -24,19 +24,6 @@ pub struct Config {
     pub train: TrainConfig,
     pub mpc: MpcConfig,
     pub eval: EvalConfig,
-    /// Overrides per env (`[per_env.ant.rule] alpha = 0.001`), merged over the tables above when
-    /// the config is resolved for that env. Not written back: a run folder records the values it
-    /// ran with.
-    #[serde(default, skip_serializing)]
-    pub per_env: BTreeMap<String, toml::Table>,
-    /// Overrides per update rule (`[per_rule.rbac.train] meta_batch = 64`), merged after the
-    /// env's when the config is resolved for that rule. Not written back, as `per_env`.
-    #[serde(default, skip_serializing)]
-    pub per_rule: BTreeMap<String, toml::Table>,
-    /// The document as written, before any `per_env` table was merged (so resolving for another
-    /// env starts from the shared values, not from this env's overrides).
-    #[serde(skip)]
-    base: Option<toml::Table>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -70,6 +57,36 @@ pub enum RuleKind {
     Gbac,
     /// RBAC: an LSTM whose hidden state runs over the episode.
     Rbac,
+}
+
+impl RuleKind {
+    pub const ALL: [RuleKind; 4] = [RuleKind::Mb, RuleKind::De, RuleKind::Gbac, RuleKind::Rbac];
+
+    /// The name configs, flags and files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            RuleKind::Mb => "mb",
+            RuleKind::De => "de",
+            RuleKind::Gbac => "gbac",
+            RuleKind::Rbac => "rbac",
+        }
+    }
+}
+
+impl std::fmt::Display for RuleKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for RuleKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        RuleKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+            let names: Vec<_> = RuleKind::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown rule '{s}' (one of: {})", names.join(", "))
+        })
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -159,10 +176,10 @@ pub struct TrainConfig {
 pub struct MpcConfig {
     pub candidates: usize,
     pub horizon: usize,
-    /// Arithmetic of the planning model: "f32" (default), "bf16" (AMX tiles) or, in a file,
-    /// "auto" (bf16 where the CPU has AMX, else f32).
+    /// Arithmetic of the planning model: "f32" (default), "bf16" (AMX tiles) or "auto" (bf16
+    /// where the CPU has AMX, else f32; decided when a run starts, and the run records which).
     #[serde(default)]
-    pub precision: Precision,
+    pub precision: PrecisionSetting,
     /// The sampling planner: "rs" (random shooting, the thesis'), "cem", "icem" or "mppi", all
     /// at a budget of `candidates` sequences per plan.
     #[serde(default)]
@@ -173,6 +190,38 @@ pub struct MpcConfig {
     /// Jerk-limited commands (rsruckig), in action units per second (s², s³); off when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter: Option<FilterConfig>,
+}
+
+/// `mpc.precision` as a config says it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PrecisionSetting {
+    #[default]
+    F32,
+    Bf16,
+    /// bf16 on AMX tiles where the CPU has them, else f32.
+    Auto,
+}
+
+impl PrecisionSetting {
+    /// The arithmetic a run on this CPU plans in.
+    pub fn on_this_cpu(self) -> Precision {
+        match self {
+            Self::F32 => Precision::F32,
+            Self::Bf16 => Precision::Bf16,
+            Self::Auto if dynamics::kernels::amx::available() => Precision::Bf16,
+            Self::Auto => Precision::F32,
+        }
+    }
+}
+
+impl From<Precision> for PrecisionSetting {
+    fn from(p: Precision) -> Self {
+        match p {
+            Precision::F32 => Self::F32,
+            Precision::Bf16 => Self::Bf16,
+        }
+    }
 }
 
 /// `[mpc.filter]`: the same limits for every actuator.
@@ -257,154 +306,18 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// A preset resolved for its own env and rule ([`Document::preset`]).
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
-        match name {
-            "quick" => Self::from_toml(QUICK, "preset quick"),
-            "standard" => Self::from_toml(STANDARD, "preset standard"),
-            "paper" => Self::from_toml(PAPER, "preset paper"),
-            other => Err(ConfigError::Preset(other.into())),
-        }
+        Document::preset(name)?.resolve(&Overrides::default())
     }
 
-    /// Parses a TOML config, resolved for its own `env`; `source_name` (a path or preset) goes
-    /// into every error. Every `per_env` table is checked, not only the one in use.
+    /// A TOML config resolved for its own env and rule; `source_name` (a path or preset) goes
+    /// into every error. Every `per_env` and `per_rule` table is checked, not only the one in use.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ConfigError> {
-        let parse_error = |message: String| ConfigError::Parse {
-            source_name: source_name.into(),
-            message,
-        };
-        let base: toml::Table = toml::from_str(text).map_err(|e| {
-            parse_error(
-                e.message().to_string() + &e.span().map(|s| format!(" (at byte {})", s.start)).unwrap_or_default(),
-            )
-        })?;
-        let env: EnvKind = base
-            .get("env")
-            .cloned()
-            .ok_or_else(|| parse_error("missing field `env`".into()))?
-            .try_into()
-            .map_err(|e: toml::de::Error| parse_error(format!("env: {}", e.message())))?;
-        let config = Self::resolve(&base, env, source_name)?;
-        for name in config.per_env.keys() {
-            let other: EnvKind = name
-                .parse()
-                .map_err(|e: String| parse_error(format!("per_env.{name}: {e}")))?;
-            Self::resolve(&base, other, source_name)?;
-        }
-        for name in config.per_rule.keys() {
-            let mut other = base.clone();
-            let rule = other
-                .entry("rule")
-                .or_insert_with(|| toml::Value::Table(Default::default()));
-            if let Some(r) = rule.as_table_mut() {
-                r.insert("kind".into(), name.as_str().into());
-            }
-            Self::resolve(&other, env, source_name)?;
-        }
-        Ok(config)
+        Document::parse(text, source_name)?.resolve(&Overrides::default())
     }
 
-    /// This config for `env`: the document's shared values with `per_env.ENV` (and the rule's
-    /// `per_rule` table) merged over them.
-    pub fn for_env(&self, env: EnvKind, source_name: &str) -> Result<Self, ConfigError> {
-        match &self.base {
-            Some(base) => Self::resolve(base, env, source_name),
-            None => {
-                let text = self.to_toml();
-                let base: toml::Table = toml::from_str(&text).expect("a serialized config parses");
-                Self::resolve(&base, env, source_name)
-            }
-        }
-    }
-
-    /// Sets `dotted` (e.g. `"mpc.planner"`, `"seed"`, `"env"`) in the document and resolves it
-    /// again, so a command-line override holds for every env the config is resolved for and
-    /// `env` picks up its `per_env` table.
-    pub fn set(&mut self, dotted: &str, value: impl Into<toml::Value>, source_name: &str) -> Result<(), ConfigError> {
-        let mut base = match self.base.take() {
-            Some(b) => b,
-            None => toml::from_str(&self.to_toml()).expect("a serialized config parses"),
-        };
-        let mut keys: Vec<&str> = dotted.split('.').collect();
-        let last = keys.pop().expect("a key");
-        let mut table = &mut base;
-        for k in keys {
-            table = table
-                .entry(k)
-                .or_insert_with(|| toml::Value::Table(Default::default()))
-                .as_table_mut()
-                .expect("config sections are tables");
-        }
-        table.insert(last.into(), value.into());
-        // The env this config was resolved for, unless the env itself is what changes.
-        let env = match (dotted, base.get("env").map(|v| v.clone().try_into::<EnvKind>())) {
-            ("env", Some(Ok(env))) => env,
-            _ => self.env,
-        };
-        *self = Self::resolve(&base, env, source_name)?;
-        Ok(())
-    }
-
-    fn resolve(base: &toml::Table, env: EnvKind, source_name: &str) -> Result<Self, ConfigError> {
-        let mut doc = base.clone();
-        doc.insert("env".into(), toml::Value::String(env.name().into()));
-        let overrides = base
-            .get("per_env")
-            .and_then(|p| p.get(env.name()))
-            .and_then(|t| t.as_table())
-            .cloned();
-        let mut place = match overrides {
-            Some(o) => {
-                merge(&mut doc, o);
-                format!(" (with per_env.{env})")
-            }
-            None => String::new(),
-        };
-        let rule = doc
-            .get("rule")
-            .and_then(|r| r.get("kind"))
-            .and_then(|k| k.as_str())
-            .map(str::to_string);
-        if let Some(o) = rule
-            .as_ref()
-            .and_then(|r| base.get("per_rule")?.get(r)?.as_table().cloned())
-        {
-            merge(&mut doc, o);
-            place += &format!(" (with per_rule.{})", rule.unwrap_or_default());
-        }
-        // "auto": bf16 on AMX tiles where the CPU has them, else f32; the run records which.
-        if let Some(mpc) = doc.get_mut("mpc").and_then(|m| m.as_table_mut()) {
-            if mpc.get("precision").and_then(|p| p.as_str()) == Some("auto") {
-                let chosen = if dynamics::kernels::amx::available() {
-                    "bf16"
-                } else {
-                    "f32"
-                };
-                mpc.insert("precision".into(), chosen.into());
-            }
-        }
-        let mut config: Config =
-            toml::Value::Table(doc)
-                .try_into()
-                .map_err(|e: toml::de::Error| ConfigError::Parse {
-                    source_name: format!("{source_name}{place}"),
-                    message: e.message().to_string(),
-                })?;
-        // GBAC's alone (the multi-step loss GBAC's and RBAC's): no other rule's run depends on
-        // it (nor is retrained for it).
-        if config.rule.kind != RuleKind::Gbac {
-            config.rule.prior_weight = 0.0;
-            config.rule.context = 0;
-        }
-        if !matches!(config.rule.kind, RuleKind::Gbac | RuleKind::Rbac) {
-            config.rule.loss_steps = 0;
-        }
-        config.base = Some(base.clone());
-        config.validate(&format!("{source_name}{place}"))?;
-        Ok(config)
-    }
-
-    fn validate(&self, source_name: &str) -> Result<(), ConfigError> {
+    pub(crate) fn validate(&self, source_name: &str) -> Result<(), ConfigError> {
         let bad = |message: &str| {
             Err(ConfigError::Invalid {
                 source_name: source_name.into(),
@@ -521,10 +434,18 @@ impl Config {
         Ok(())
     }
 
+    /// This config as a run on this CPU takes it: "auto" precision decided (what a run folder
+    /// and a checkpoint record).
+    pub fn for_this_cpu(&self) -> Config {
+        let mut c = self.clone();
+        c.mpc.precision = c.mpc.precision.on_this_cpu().into();
+        c
+    }
+
     /// Refuses to plan in bf16 on a CPU without AMX tiles. Checked when a run starts, not when a
     /// file is read, so that configs and cached results of bf16 runs stay readable everywhere.
     pub fn check_hardware(&self, source_name: &str) -> Result<(), ConfigError> {
-        if self.mpc.precision == Precision::Bf16 && !dynamics::kernels::amx::available() {
+        if self.mpc.precision == PrecisionSetting::Bf16 && !dynamics::kernels::amx::available() {
             return Err(ConfigError::Invalid {
                 source_name: source_name.into(),
                 message: dynamics::infer::NoAmx
@@ -537,17 +458,5 @@ impl Config {
 
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a config serializes")
-    }
-}
-
-/// Merges `over` into `into`, table by table; other values are replaced.
-fn merge(into: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (into.get_mut(&k), v) {
-            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
-            (_, v) => {
-                into.insert(k, v);
-            }
-        }
     }
 }

@@ -1,0 +1,3 @@
+//! The command line, a module per subcommand: each parses its flags, calls the libraries and prints.
+
+pub mod config;
