@@ -2,6 +2,8 @@
 
 - ``limber.make(env, task=None, seed=None)``: a Gymnasium env on real MuJoCo physics (also
   ``gymnasium.make("limber/HalfCheetah-v0")`` and the other ids in ``limber.ENV_IDS``).
+- ``limber.config(preset, config=None, env=None, rule=None, seed=None)``: the resolved config
+  (TOML), as ``limber config show --toml`` prints it.
 - ``limber.load(checkpoint)``: a trained model (``limber train``); ``learner.rollout(...)`` runs
   the closed loop exactly as ``limber rollout`` does and returns its per-step records as numpy
   arrays.
@@ -40,7 +42,7 @@ def _load_libmujoco():
 
 _load_libmujoco()
 
-from ._limber import ENVS, Env, Eval, Learner, LimberError, Planner, load  # noqa: E402
+from ._limber import ENVS, Env, Eval, Learner, LimberError, Planner, config, load  # noqa: E402
 from .gym import ENV_IDS, LimberEnv, make, register  # noqa: E402
 
 
@@ -64,6 +66,7 @@ __all__ = [
     "LimberEnv",
     "LimberError",
     "Planner",
+    "config",
     "load",
     "make",
     "plan",

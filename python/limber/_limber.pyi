@@ -10,6 +10,17 @@ StrPath = Union[str, PathLike]
 
 #: The env names: cheetah, cheetah-slope, cheetah-pier, ant, arm.
 ENVS: list[str]
+EPISODE_STEPS: dict[str, int]
+
+def config(
+    preset: str = "quick",
+    config: Optional[str] = None,
+    env: Optional[str] = None,
+    rule: Optional[str] = None,
+    seed: Optional[int] = None,
+) -> str:
+    """The resolved config (TOML) of a preset or file for an env and rule, as ``limber config show
+    --toml`` prints it."""
 
 class LimberError(Exception):
     """An error of Limber's, with the command line's one-line message."""

@@ -5,7 +5,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from ._limber import Env
+from ._limber import EPISODE_STEPS, Env
 
 #: Gymnasium id → Limber env name.
 ENV_IDS = {
@@ -29,6 +29,8 @@ class LimberEnv(gymnasium.Env):
     ``perturbation``: the perturbation that took effect at this step, or None. Episodes are
     truncated after the task's steps (1000 for the built-in envs); nothing terminates them.
     ``reset(seed=s)`` starts exactly the episode that ``limber rollout --seed s`` starts.
+    An env pickles and deep-copies (worker pools, ``copy.deepcopy``): the copy is made from the
+    same task and replays the episode so far, so it continues exactly as the original would.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -77,4 +79,9 @@ def register():
     """Registers ``ENV_IDS`` with Gymnasium (done on ``import limber``)."""
     for env_id, name in ENV_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point="limber.gym:LimberEnv", kwargs={"env": name})
+            gymnasium.register(
+                id=env_id,
+                entry_point="limber.gym:LimberEnv",
+                kwargs={"env": name},
+                max_episode_steps=EPISODE_STEPS[name],
+            )

@@ -78,16 +78,44 @@ fn boxed_reward(env: &Env) -> BoxedReward {
     Box::new(planner_reward(env))
 }
 
+/// MuJoCo's offscreen renderer of one env, bound to the thread that made it.
+#[pyclass(unsendable, module = "limber._limber")]
+struct EnvRenderer(Renderer);
+
+/// An episode as its reset seed and the actions stepped since (row after row).
+type Episode = (u64, Vec<f64>);
+
 /// One MuJoCo environment with GrBAL's observations, rewards and perturbations.
-#[pyclass(unsendable, module = "limber._limber", name = "Env")]
+#[pyclass(module = "limber._limber", name = "Env")]
 struct PyEnv {
     env: Env,
+    /// What the env was made from (its schedule, its own MJCF if any).
+    task: Task,
+    /// The episode so far: a pickled or copied env replays it, so the copy is exact, its
+    /// perturbation schedule included.
+    episode: Option<Episode>,
     /// The task's episode length.
     steps: usize,
     description: String,
-    renderer: Option<Renderer>,
+    /// Made at the first `render` (its EGL context belongs to the thread that made it, so it
+    /// lives in an object of its own and the env itself can be pickled on any thread).
+    renderer: Option<Py<EnvRenderer>>,
     /// `reward_<term>` for every reward term, made at the first step.
     reward_keys: Vec<Py<PyString>>,
+}
+
+impl PyEnv {
+    fn of(task: Task) -> PyResult<Self> {
+        Ok(Self {
+            env: task.env().map_err(err)?,
+            steps: task.steps(),
+            description: task.describe(),
+            task,
+            episode: None,
+            renderer: None,
+            reward_keys: vec![],
+        })
+    }
 }
 
 #[pymethods]
@@ -110,18 +138,40 @@ impl PyEnv {
             (None, Some(env)) => Task::unperturbed(env),
             (None, None) => return Err(LimberError::new_err("an env or a task is needed")),
         };
-        Ok(Self {
-            env: t.env().map_err(err)?,
-            steps: t.steps(),
-            description: t.describe(),
-            renderer: None,
-            reward_keys: vec![],
-        })
+        Self::of(t)
     }
 
     /// Starts an episode; the same seed and actions give the identical trajectory.
     fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(self.env.reset(seed).map_err(err)?.into_pyarray(py))
+        let obs = self.env.reset(seed).map_err(err)?;
+        self.episode = Some((seed, vec![]));
+        Ok(obs.into_pyarray(py))
+    }
+
+    /// Pickling (and `copy.deepcopy`) makes the env anew from its env's name, then
+    /// `__setstate__` gives it the task and the episode.
+    fn __getnewargs__(&self) -> (&'static str,) {
+        (self.env.kind().name(),)
+    }
+
+    /// The task as JSON, and the episode so far (its seed and actions), or `None` before a reset.
+    fn __getstate__(&self) -> PyResult<(String, Option<Episode>)> {
+        Ok((serde_json::to_string(&self.task).map_err(err)?, self.episode.clone()))
+    }
+
+    fn __setstate__(&mut self, state: (String, Option<Episode>)) -> PyResult<()> {
+        let (task, episode) = state;
+        let task: Task = serde_json::from_str(&task)
+            .map_err(|e| LimberError::new_err(format!("unpickling an Env: its task: {e}")))?;
+        *self = Self::of(task)?;
+        if let Some((seed, actions)) = episode {
+            self.env.reset(seed).map_err(err)?;
+            for a in actions.chunks_exact(self.env.act_dim()) {
+                self.env.step(a).map_err(err)?;
+            }
+            self.episode = Some((seed, actions));
+        }
+        Ok(())
     }
 
     /// One control step, as Gymnasium's `step` returns it: (observation, reward, terminated
@@ -129,19 +179,23 @@ impl PyEnv {
     /// `reward_<name>` and `perturbation`, the one that took effect at this step or None).
     /// `action`: A values in [-1, 1], any array-like (a contiguous float64 array is not copied).
     fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
-        let step = match action.cast::<PyArray1<f64>>() {
+        let converted;
+        let action: &[f64] = match action.cast::<PyArray1<f64>>() {
             // SAFETY: the values are read at once, under the GIL, and no Rust code holds a
             // mutable view of a Python array; this skips numpy's borrow registry, which cost a
             // tenth of a step (python/bench/step.py).
-            Ok(a) if a.is_contiguous() => self.env.step(unsafe { a.as_slice()? }),
+            Ok(a) if a.is_contiguous() => unsafe { a.as_slice()? },
             _ => {
                 let a = numpy_module(py)?
                     .call_method1(intern!(py, "ascontiguousarray"), (action, intern!(py, "float64")))?;
-                let a = a.cast::<PyArray1<f64>>()?.to_vec()?;
-                self.env.step(&a)
+                converted = a.cast::<PyArray1<f64>>()?.to_vec()?;
+                &converted
             }
+        };
+        let step = self.env.step(action).map_err(err)?;
+        if let Some((_, actions)) = &mut self.episode {
+            actions.extend_from_slice(action);
         }
-        .map_err(err)?;
         if self.reward_keys.is_empty() {
             self.reward_keys = step
                 .info
@@ -175,11 +229,21 @@ impl PyEnv {
             camera: parse::<Camera>("camera", camera)?,
             shadows: false,
         };
-        if self.renderer.as_ref().is_none_or(|r| r.options() != &options) {
-            self.renderer = Some(Renderer::new(&self.env, &options).map_err(err)?);
+        if self
+            .renderer
+            .as_ref()
+            .is_none_or(|r| r.borrow(py).0.options() != &options)
+        {
+            let renderer = Renderer::new(&self.env, &options).map_err(err)?;
+            self.renderer = Some(Py::new(py, EnvRenderer(renderer))?);
         }
-        let renderer = self.renderer.as_mut().expect("made above");
-        let rgb = renderer.render(&Snapshot::of(&self.env)).map_err(err)?.to_vec();
+        let renderer = self.renderer.as_ref().expect("made above");
+        let rgb = renderer
+            .borrow_mut(py)
+            .0
+            .render(&Snapshot::of(&self.env))
+            .map_err(err)?
+            .to_vec();
         Ok(numpy::ndarray::Array3::from_shape_vec((height, width, 3), rgb)
             .expect("width × height × 3 bytes")
             .into_pyarray(py))
@@ -234,15 +298,18 @@ impl PyEnv {
             )));
         }
         let env = &mut self.env;
-        py.detach(|| {
-            env.reset(seed)?;
-            let clock = std::time::Instant::now();
-            for a in actions.rows() {
-                std::hint::black_box(env.step(a.as_slice().expect("rows of an owned array"))?);
-            }
-            Ok(clock.elapsed().as_secs_f64())
-        })
-        .map_err(|e: envs::EnvError| err(e))
+        let seconds = py
+            .detach(|| {
+                env.reset(seed)?;
+                let clock = std::time::Instant::now();
+                for a in actions.rows() {
+                    std::hint::black_box(env.step(a.as_slice().expect("rows of an owned array"))?);
+                }
+                Ok(clock.elapsed().as_secs_f64())
+            })
+            .map_err(|e: envs::EnvError| err(e))?;
+        self.episode = Some((seed, actions.into_iter().collect()));
+        Ok(seconds)
     }
 }
 
@@ -255,8 +322,7 @@ struct PyLearner {
 }
 
 fn rule_kind(name: &str) -> PyResult<RuleKind> {
-    serde_json::from_value(serde_json::Value::String(name.into()))
-        .map_err(|_| LimberError::new_err(format!("rule: unknown rule '{name}' (one of: mb, de, gbac, rbac)")))
+    parse("rule", name)
 }
 
 fn precision(name: &str) -> PyResult<Precision> {
@@ -355,7 +421,7 @@ impl PyLearner {
     /// Its update rule: mb, de, gbac or rbac.
     #[getter]
     fn rule(&self) -> String {
-        run::rule_name(self.learner.rule.kind)
+        self.learner.rule.kind.name().to_string()
     }
     #[getter]
     fn checkpoint(&self) -> String {
@@ -369,6 +435,24 @@ impl PyLearner {
 }
 
 /// Loads a checkpoint (`runs/…/checkpoint.safetensors`).
+/// The resolved config (TOML) of a preset or file for an env and rule, by the same pipeline as
+/// `limber train` and `limber config show --toml`.
+#[pyfunction]
+#[pyo3(signature = (preset = "quick", config = None, env = None, rule = None, seed = None))]
+fn config(
+    preset: &str,
+    config: Option<PathBuf>,
+    env: Option<&str>,
+    rule: Option<&str>,
+    seed: Option<u64>,
+) -> PyResult<String> {
+    let env = env.map(|e| parse("env", e)).transpose()?;
+    let rule = rule.map(rule_kind).transpose()?;
+    Ok(run::train_config(preset, config.as_deref(), env, rule, seed)
+        .map_err(err)?
+        .to_toml())
+}
+
 #[pyfunction]
 fn load(checkpoint: PathBuf) -> PyResult<PyLearner> {
     let (learner, ck) = Learner::load(&checkpoint, None).map_err(err)?;
@@ -709,6 +793,12 @@ fn _limber(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPlanner>()?;
     m.add_class::<PyEval>()?;
     m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(config, m)?)?;
     m.add("ENVS", EnvKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>())?;
+    let steps = PyDict::new(m.py());
+    for kind in EnvKind::ALL {
+        steps.set_item(kind.name(), Task::unperturbed(kind).steps())?;
+    }
+    m.add("EPISODE_STEPS", steps)?;
     Ok(())
 }

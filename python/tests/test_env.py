@@ -84,3 +84,67 @@ def test_bad_input_is_a_limber_error_naming_what():
         lb.make("cheetah", task="h")
     with pytest.raises(lb.LimberError, match="no test task"):
         lb.make(task="z")
+
+
+@pytest.mark.parametrize("env_id", list(lb.ENV_IDS))
+def test_each_id_is_registered_with_its_task_length(env_id):
+    spec = gymnasium.spec(env_id)
+    assert spec.max_episode_steps == lb.make(lb.ENV_IDS[env_id]).unwrapped_env.steps
+    assert spec.max_episode_steps in (500, 1000)
+
+
+def _continue(env, actions):
+    return [env.step(a)[0] for a in actions]
+
+
+def test_a_pickled_or_copied_env_continues_exactly_as_the_original():
+    import copy
+    import pickle
+
+    # Task (c) switches its disabled joint during the episode: the copy must be in the same phase.
+    env = lb.make(task="c", seed=3)
+    rng = np.random.default_rng(0)
+    for a in rng.uniform(-1, 1, (40, 6)):
+        env.step(a)
+    later = rng.uniform(-1, 1, (30, 6))
+    copies = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+    want = _continue(env, later)
+    for c in copies:
+        assert c.unwrapped_env.t == 40 and c.unwrapped_env.description == env.unwrapped_env.description
+        got = _continue(c, later)
+        assert all((g == w).all() for g, w in zip(got, want))
+    # Before any reset too, and the copy is another env, not a view of the same one.
+    fresh = pickle.loads(pickle.dumps(lb.make("ant")))
+    assert fresh.unwrapped_env.kind == "ant"
+    assert (fresh.reset(seed=1)[0] == lb.make("ant").reset(seed=1)[0]).all()
+
+
+def test_envs_shipped_to_a_worker_pool_step_there():
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # A fresh interpreter per worker ("spawn"): the env travels by pickle alone.
+    env = lb.make("cheetah", seed=5)
+    for a in np.random.default_rng(1).uniform(-1, 1, (10, 6)):
+        env.step(a)
+    action = np.full(6, 0.3)
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        there = pool.submit(env.step, action).result()
+    here = env.step(action)
+    assert (there[0] == here[0]).all() and there[1:4] == here[1:4]
+
+
+def test_vector_envs_and_the_usual_wrappers_run():
+    envs = gymnasium.make_vec("limber/Arm-v0", num_envs=2, vectorization_mode="async")
+    try:
+        obs, _ = envs.reset(seed=[0, 1])
+        assert obs.shape == (2, 7 * 3) or obs.shape[0] == 2
+        obs, rewards, _, _, _ = envs.step(np.zeros((2, envs.single_action_space.shape[0])))
+        assert np.isfinite(rewards).all()
+    finally:
+        envs.close()
+    env = gymnasium.wrappers.RecordEpisodeStatistics(
+        gymnasium.wrappers.ClipAction(gymnasium.make("limber/HalfCheetah-v0"))
+    )
+    env.reset(seed=0)
+    env.step(np.full(6, 3.0))  # clipped into [-1, 1]

@@ -82,3 +82,12 @@ def test_a_planner_over_the_true_model_drives_the_cheetah_forward():
     assert total > 10, total
     with pytest.raises(lb.LimberError, match="Env"):
         planner.plan(np.zeros(20))
+
+
+def test_the_config_python_resolves_is_the_command_lines():
+    for preset, env, rule in [("standard", "ant", "gbac"), ("standard", "cheetah", "rbac"), ("quick", None, None)]:
+        flags = [f for k, v in (("--env", env), ("--rule", rule)) if v for f in (k, v)]
+        cli = limber("config", "show", "--preset", preset, *flags, "--toml")
+        assert lb.config(preset, env=env, rule=rule) == cli
+    with pytest.raises(lb.LimberError, match="unknown rule 'gbca'"):
+        lb.config("standard", rule="gbca")
