@@ -506,11 +506,6 @@ fn rule_label(kind: RuleKind) -> &'static str {
     }
 }
 
-/// A rule's name on the command line (`mb`, `de`, `gbac`, `rbac`).
-pub fn rule_name(kind: RuleKind) -> String {
-    kind.name().to_string()
-}
-
 /// `limber errors RUN`: the plots and CSV from a run folder's `rollout.mcap`.
 pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
     let mcap = if run.is_dir() {

@@ -212,22 +212,19 @@ struct Learned<'a> {
 }
 
 impl Learned<'_> {
-    /// Every member's model from its own parameters (θ* or adapted), as one planning model.
-    fn planning(&self, model: &dyn Fn(&Learner) -> Planning) -> Planning {
-        Planning::ensemble(self.members.iter().map(model).collect())
-    }
-
-    /// The model to plan with after adapting on `window`. MLP models adapt their parameters with
-    /// the rule; an LSTM (RBAC) reads the window from the zero state, as it was trained.
+    /// The model to plan with after adapting on `window`, each member as its update rule says
+    /// (MB: θ* itself, shared, no copy; MB+DE, GBAC: gradient steps; RBAC: the LSTM's state run
+    /// over the window from zero, as it was trained).
     fn adapted(&mut self, window: &Batch, precision: Precision) -> Planning {
-        match (&self.prior, &mut self.ws) {
-            (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, window)),
-            _ if Learner::adapts(self.rule, window) => {
-                self.planning(&|l| l.planning(&l.adapt(self.rule, window), precision))
+        let mut models = Vec::with_capacity(self.members.len());
+        for l in self.members {
+            let rule = l.update_rule(self.rule.kind);
+            match rule.adapted(l, self.rule, window, precision, &self.prior, &mut self.ws) {
+                Some(m) => models.push(m),
+                None => return self.prior.clone(),
             }
-            // Without adaptation the prior is the model: share it, no copy of θ*.
-            _ => self.prior.clone(),
         }
+        Planning::ensemble(models)
     }
 }
 

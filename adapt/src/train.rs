@@ -8,7 +8,6 @@ use crate::closed_loop::{k_step_error, median, random_path, run, Controller, Loo
 use crate::config::Config;
 use crate::data::{Dataset, Path as DataPath};
 use crate::learner::{Architecture, Learner, LearnerError};
-use crate::model::{Planning, PlanningWorkspace};
 use dynamics::checkpoint::{Checkpoint, CheckpointError};
 use dynamics::{Params, Tensor};
 use envs::{suite, Env, EnvError, Schedule};
@@ -303,7 +302,8 @@ pub fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Opt
                 .map(move |t| (p, t))
         })
         .collect();
-    let prior = learner.planning(&learner.params, cfg.mpc.precision.on_this_cpu());
+    let precision = cfg.mpc.precision.on_this_cpu();
+    let prior = learner.planning(&learner.params, precision);
     let std = &learner.norms.obs.std;
     let errors: Vec<(f64, f64)> = starts
         .par_iter()
@@ -312,10 +312,10 @@ pub fn validation_errors(learner: &Learner, val: &Dataset, cfg: &Config) -> (Opt
             let mut ws = prior.workspace(1);
             let pre = k_step_error(&prior, &mut ws, path, t, k, std);
             let window = path.transitions(t - m, m, o, a);
-            let adapted = match (&prior, &mut ws) {
-                (Planning::Lstm(l), PlanningWorkspace::Lstm(w)) => Planning::Lstm(l.after(w, &window)),
-                _ => learner.planning(&learner.adapt(&learner.rule, &window), cfg.mpc.precision.on_this_cpu()),
-            };
+            let adapted = learner
+                .update_rule(learner.rule.kind)
+                .adapted(learner, &learner.rule, &window, precision, &prior, &mut ws)
+                .unwrap_or_else(|| prior.clone());
             (pre, k_step_error(&adapted, &mut ws, path, t, k, std))
         })
         .collect();
