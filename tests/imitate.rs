@@ -25,7 +25,7 @@ fn temp(name: &str) -> std::path::PathBuf {
 
 /// The quick preset, shrunk to seconds (each `key = ...` line replaced).
 fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
-    tiny_config_of(include_str!("../configs/imitate/quick.toml"), dir, "30")
+    tiny_config_of(include_str!("../imitate/presets/quick.toml"), dir, "30")
 }
 
 /// A preset's text shrunk the same way, training `iterations` meta-steps.
@@ -121,7 +121,7 @@ fn eval_prints_one_json_line_and_writes_table_and_chart() {
 fn vision_eval_renders_trains_and_scores_every_method() {
     let dir = temp("vision");
     // A vision meta-step costs about a second here: three of them show every method trains.
-    let config = tiny_config_of(include_str!("../configs/imitate/vision.toml"), &dir, "3");
+    let config = tiny_config_of(include_str!("../imitate/presets/vision.toml"), &dir, "3");
     let out = dir.join("exp");
     let (ok, stdout, stderr) = limber(&[
         "imitate",

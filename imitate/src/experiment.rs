@@ -12,9 +12,9 @@ use crate::vision::Frames;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-pub const QUICK: &str = include_str!("../../configs/imitate/quick.toml");
-pub const STANDARD: &str = include_str!("../../configs/imitate/standard.toml");
-pub const VISION: &str = include_str!("../../configs/imitate/vision.toml");
+pub const QUICK: &str = include_str!("../presets/quick.toml");
+pub const STANDARD: &str = include_str!("../presets/standard.toml");
+pub const VISION: &str = include_str!("../presets/vision.toml");
 
 /// Where the demonstrations come from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
