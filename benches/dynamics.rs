@@ -2,7 +2,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dynamics::meta::Order;
-use limber::bench::{MetaGradWorkload, ModelWorkload};
+use runlib::bench::{MetaGradWorkload, ModelWorkload};
 
 fn model(c: &mut Criterion) {
     let mut w = ModelWorkload::new(2500, 20, 6, &[512, 512, 512]);

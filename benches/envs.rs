@@ -2,7 +2,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use envs::EnvKind;
-use limber::bench::EnvWorkload;
+use runlib::bench::EnvWorkload;
 
 fn env(c: &mut Criterion) {
     for kind in [EnvKind::Cheetah, EnvKind::Ant, EnvKind::Arm] {

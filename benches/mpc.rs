@@ -3,8 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dynamics::infer::Precision;
-use limber::bench::{peer_mlp_dynamics, MpcWorkload};
 use mpc::PlannerKind;
+use runlib::bench::{peer_mlp_dynamics, MpcWorkload};
 
 fn mpc(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc 2500x15 3x512");

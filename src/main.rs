@@ -10,12 +10,13 @@ mod cli;
 use adapt::config::RuleKind;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use cli::progress::Terminal;
 use cli::{at_least_one, parse_env, parse_rule, parse_size, positive};
 use dynamics::infer::Precision;
 use envs::render::{Camera, RenderOptions};
 use envs::EnvKind;
-use limber::run;
 use mpc::PlannerKind;
+use runlib::run;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -269,7 +270,7 @@ fn main() -> Result<()> {
             let out = out.unwrap_or_else(|| {
                 PathBuf::from(format!("runs/train-{}-{}", cfg.env, kind.as_str().unwrap_or("rule")))
             });
-            run::train(&cfg, &out, resume, json)?;
+            run::train(&cfg, &out, resume, json, &*cli::progress::bars(json))?;
         }
         Command::Rollout {
             checkpoint,
@@ -316,7 +317,7 @@ fn main() -> Result<()> {
                 video: video.options(),
                 out,
             };
-            print_rollouts(&run::rollout(&spec)?, json);
+            print_rollouts(&run::rollout(&spec, &Terminal::new())?, json);
         }
         Command::Errors { run: dir } => {
             let (pre, post, files) = run::errors(&dir)?;
@@ -335,7 +336,15 @@ fn main() -> Result<()> {
             video,
             json,
         } => print_rollout(
-            &run::demo(&out, seed, precision, planner, (candidates, horizon), video.options())?,
+            &run::demo(
+                &out,
+                seed,
+                precision,
+                planner,
+                (candidates, horizon),
+                video.options(),
+                &Terminal::new(),
+            )?,
             json,
             false,
         ),
@@ -368,7 +377,7 @@ fn main() -> Result<()> {
                 seed,
                 out,
             })?;
-            run::eval(&spec, json)?;
+            run::eval(&spec, json, &Terminal::new())?;
         }
         Command::Tasks { json } => {
             if json {

@@ -3,7 +3,10 @@
 use std::process::Command;
 
 /// The checkpoint `limber demo` ships.
-const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/cheetah_gbac.safetensors");
+const SHIPPED: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/runlib/assets/demo/cheetah_gbac.safetensors"
+);
 
 fn limber(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_limber"))
@@ -257,7 +260,7 @@ fn demo_writes_its_log_and_pictures_and_prints_json() {
         assert!(out.join(f).metadata().unwrap().len() > 0, "{f}");
     }
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
-    let (candidates, horizon) = limber::run::DEMO_BUDGET;
+    let (candidates, horizon) = runlib::run::DEMO_BUDGET;
     assert!(
         summary.contains(&format!("planner: rs {candidates} × {horizon}")),
         "the demo's budget: {summary}"
@@ -477,7 +480,7 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
     let cli = adapt::config::Config::from_toml(&toml, "stdout")
         .unwrap()
         .for_this_cpu();
-    let spec = limber::run::eval_spec(&limber::run::EvalArgs {
+    let spec = runlib::run::eval_spec(&runlib::run::EvalArgs {
         preset: "standard".into(),
         config: None,
         planner: None,
@@ -496,7 +499,7 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
         .unwrap()
         .expect("a model")
         .config;
-    let train = limber::run::train_config(
+    let train = runlib::run::train_config(
         "standard",
         None,
         Some(envs::EnvKind::Ant),
@@ -510,4 +513,29 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
     // A bad flag value is one line naming it.
     let (ok, _, err) = limber(&["config", "show", "--rule", "gbca"]);
     assert!(!ok && err.contains("unknown rule 'gbca'"), "{err}");
+}
+
+#[test]
+fn the_python_package_links_none_of_the_command_lines_crates() {
+    // python/ sits on the run library, not on the binary: no argument parser or progress bars.
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "tree",
+            "--offline",
+            "-p",
+            "limber-python",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run cargo tree");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let tree = String::from_utf8(out.stdout).unwrap();
+    assert!(tree.lines().any(|l| l.starts_with("runlib ")), "{tree}");
+    for crate_ in ["clap ", "indicatif ", "limber "] {
+        assert!(!tree.lines().any(|l| l.starts_with(crate_)), "python/ links {crate_}");
+    }
 }

@@ -167,7 +167,10 @@ fn mcap_logs_read_back_by_limber_errors() {
         .args([
             "rollout",
             "--checkpoint",
-            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/cheetah_gbac.safetensors"),
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/runlib/assets/demo/cheetah_gbac.safetensors"
+            ),
             "--steps",
             "30",
             "--candidates",

@@ -8,7 +8,10 @@ use prost::Message;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const CHECKPOINT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/cheetah_gbac.safetensors");
+const CHECKPOINT: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/runlib/assets/demo/cheetah_gbac.safetensors"
+);
 /// 60 steps of the cheetah (dt 0.01 s) are 20 frames at 3 steps a frame (33 fps).
 const STEPS: usize = 60;
 const FRAMES: usize = 20;

@@ -38,7 +38,7 @@ fn bf16_planning_picks_what_f32_rates_nearly_best() {
         eprintln!("skipped: no AMX-BF16 on this machine");
         return;
     }
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo/cheetah_gbac.safetensors");
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../runlib/assets/demo/cheetah_gbac.safetensors");
     let (learner, _) = Learner::load(&demo, None).unwrap();
     let exact = learner.planning(&learner.params, Precision::F32);
     let fast = learner.planning(&learner.params, Precision::Bf16);

@@ -117,9 +117,9 @@ impl PyEval {
         let locked = self.lock.lock().expect("the lock's mutex").is_some();
         py.detach(|| {
             if locked {
-                run::eval_files_locked(&self.spec)
+                run::eval_files_locked(&self.spec, &Quiet)
             } else {
-                run::eval_files(&self.spec)
+                run::eval_files(&self.spec, &Quiet)
             }
         })
         .map(|(_, rows)| rows.to_string())

@@ -83,11 +83,11 @@ impl PyLearner {
             .detach(|| -> anyhow::Result<(Rollout, Vec<String>)> {
                 Ok(match &out {
                     Some(_) => {
-                        let o = run::rollout(&spec)?.remove(0);
+                        let o = run::rollout(&spec, &Quiet)?.remove(0);
                         let files = o.files.iter().map(|f| f.display().to_string()).collect();
                         (o.rollout, files)
                     }
-                    None => (run::rollout_records(&spec)?.remove(0).1, vec![]),
+                    None => (run::rollout_records(&spec, &Quiet)?.remove(0).1, vec![]),
                 })
             })
             .map_err(err)?;

@@ -13,7 +13,6 @@ use adapt::oracle::TrueDynamics;
 use dynamics::infer::Precision;
 use envs::render::{Camera, RenderOptions, Renderer, Snapshot};
 use envs::{Env, EnvKind, Task};
-use limber::run::{self, EvalArgs, RolloutSpec};
 use mpc::{PlannerKind, QpConfig};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
@@ -24,6 +23,8 @@ use pyo3::exceptions::PyException;
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString, PyTuple};
+use runlib::progress::Quiet;
+use runlib::run::{self, EvalArgs, RolloutSpec};
 use std::path::PathBuf;
 
 create_exception!(

@@ -7,9 +7,9 @@ use dynamics::infer::Precision;
 use dynamics::meta::Order;
 use envs::render::{Camera, RenderOptions};
 use envs::EnvKind;
-use limber::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
-use limber::video;
 use mpc::PlannerKind;
+use runlib::bench::{self, EnvWorkload, MetaGradWorkload, ModelWorkload};
+use runlib::video;
 
 #[derive(Subcommand)]
 pub enum Bench {

@@ -1,8 +1,9 @@
 //! `limber imitate`: meta-imitation's demonstrations, training and evaluation.
 
+use super::progress::{bars, Terminal};
 use anyhow::Result;
 use clap::{Args, Subcommand};
-use limber::imitation;
+use runlib::imitation;
 use std::path::PathBuf;
 
 /// Which experiment: a preset or a config file, and its folder.
@@ -57,9 +58,10 @@ pub enum Imitate {
 
 pub fn run(command: Imitate) -> Result<()> {
     match command {
-        Imitate::Demos { args } => {
-            imitation::demos(&imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?)?
-        }
+        Imitate::Demos { args } => imitation::demos(
+            &imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?,
+            &Terminal::new(),
+        )?,
         Imitate::Train {
             args,
             method,
@@ -69,7 +71,7 @@ pub fn run(command: Imitate) -> Result<()> {
             &imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?,
             method,
             size.map(|s| s as usize),
-            quiet,
+            &*bars(quiet),
         )?,
         Imitate::Eval {
             args,
@@ -79,6 +81,7 @@ pub fn run(command: Imitate) -> Result<()> {
         } => imitation::eval(
             &imitation::open(&args.preset, args.config.as_deref(), methods, &args.out)?,
             json,
+            &*bars(json),
         )?,
     }
     Ok(())

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod config;
 pub mod imitate;
+pub mod progress;
 
 use adapt::config::RuleKind;
 use envs::EnvKind;

@@ -1,5 +1,6 @@
 //! `limber train`, `rollout`, `errors` and `demo`: run folders, progress bars, summaries.
 
+use crate::progress::Bars;
 use crate::video::{self, Recording};
 use crate::{plots, runlog};
 use adapt::closed_loop::{self, LoopConfig, Rollout};
@@ -11,18 +12,11 @@ use dynamics::infer::{NoAmx, Precision};
 use dynamics::kernels::amx;
 use envs::render::{RenderOptions, Scene, Snapshot};
 use envs::{Env, EnvKind, Perturbation, Schedule, Task};
-use indicatif::{ProgressBar, ProgressStyle};
 use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
 
 /// The GBAC checkpoint `limber demo` runs, produced by `limber train --preset standard` (README).
 const DEMO_CHECKPOINT: &[u8] = include_bytes!("../assets/demo/cheetah_gbac.safetensors");
-
-fn bar() -> ProgressBar {
-    let bar = ProgressBar::new(1);
-    bar.set_style(ProgressStyle::with_template("{msg:32} {bar:30} {pos}/{len} {elapsed}").expect("valid template"));
-    bar
-}
 
 fn write(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("write {}", path.display()))
@@ -45,7 +39,7 @@ pub fn train_config(
     Ok(Document::preset_or_file(preset, file)?.resolve(&overrides)?)
 }
 
-pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
+pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool, bar: &dyn Bars) -> Result<()> {
     let f = dir.join("config.toml");
     // A run killed before it wrote its config has nothing to resume: it starts with the given one.
     let resume = resume && {
@@ -68,14 +62,7 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
     };
     // One bar over the whole run: each iteration is 1,000 units, its rollouts the first 800.
     let iterations = cfg.train.iterations as u64;
-    let bar = if json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(iterations * 1000)
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{msg:30} {bar:30} {percent:>3}% {elapsed} (ETA {eta})").expect("valid template"),
-    );
+    bar.start(iterations * 1000, "training");
     let clock = std::time::Instant::now();
     adapt::train::train(
         &cfg,
@@ -94,7 +81,7 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
                 ),
                 adapt::train::Phase::Fitting => (format!("iteration {it}: fitting"), 800),
             };
-            bar.set_message(message);
+            bar.set_message(&message);
             bar.set_position(it as u64 * 1000 + within);
         },
         |r| {
@@ -122,11 +109,11 @@ pub fn train(cfg: &Config, dir: &Path, resume: bool, json: bool) -> Result<()> {
             if json {
                 println!("{line}");
             } else {
-                bar.suspend(|| eprintln!("{line}"));
+                bar.println(&line);
             }
         },
     )?;
-    bar.finish_and_clear();
+    bar.finish();
     let rows = adapt::train::history(dir)?;
     let opt = |v: Option<f64>| v.map_or("—".into(), |v| format!("{v:.4}"));
     let mut md = format!(
@@ -298,11 +285,9 @@ fn ensemble_member(path: &Path, first: &Architecture) -> Result<Learner> {
 
 /// One closed-loop rollout with `rule`, and a snapshot every `stride` steps for the scene and
 /// the video.
-fn record(s: &Setup, rule: &RuleConfig, stride: usize) -> Result<(Rollout, Recording)> {
+fn record(s: &Setup, rule: &RuleConfig, stride: usize, bar: &dyn Bars) -> Result<(Rollout, Recording)> {
     let mut env = s.env.clone();
-    let bar = bar();
-    bar.set_message(format!("rollout ({:?})", rule.kind));
-    bar.set_length(s.loop_cfg.steps as u64);
+    bar.start(s.loop_cfg.steps as u64, &format!("rollout ({:?})", rule.kind));
     let mut frames = vec![];
     let controller = closed_loop::Controller::Learned {
         members: &s.members,
@@ -314,7 +299,7 @@ fn record(s: &Setup, rule: &RuleConfig, stride: usize) -> Result<(Rollout, Recor
             frames.push((t, Snapshot::of(env)));
         }
     })?;
-    bar.finish_and_clear();
+    bar.finish();
     Ok((rollout, Recording { env, frames }))
 }
 
@@ -396,7 +381,7 @@ fn write_run(
 /// Runs the spec's rules on the same seed. One rule writes its run folder into `out`; several
 /// (`--compare`) write `out/RULE/` each. With a video, `out/rollout.mp4` shows the rules side by
 /// side; the renderers open before any rollout, so a machine without EGL fails at once.
-pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
+pub fn rollout(spec: &RolloutSpec, bars: &dyn Bars) -> Result<Vec<RolloutOutcome>> {
     let s = setup(spec)?;
     let rules = rules(&s, spec)?;
     let mut renderers = match &spec.video {
@@ -407,7 +392,7 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
     let stride = video::frame_stride(s.env.dt());
     let runs = rules
         .iter()
-        .map(|rule| record(&s, rule, stride))
+        .map(|rule| record(&s, rule, stride, bars))
         .collect::<Result<Vec<_>>>()?;
     let mp4 = spec.out.join("rollout.mp4");
     let mut frames = if spec.video.is_some() {
@@ -420,13 +405,12 @@ pub fn rollout(spec: &RolloutSpec) -> Result<Vec<RolloutOutcome>> {
                 rollout,
             })
             .collect();
-        let bar = bar();
-        bar.set_message("video");
+        bars.start(0, "video");
         let frames = video::write(&mp4, &panes, &mut renderers, (s.env.dt(), stride), &mut |done, of| {
-            bar.set_length(of as u64);
-            bar.set_position(done as u64);
+            bars.set_length(of as u64);
+            bars.set_position(done as u64);
         })?;
-        bar.finish_and_clear();
+        bars.finish();
         frames
     } else {
         vec![vec![]; rules.len()]
@@ -488,11 +472,11 @@ fn rules(s: &Setup, spec: &RolloutSpec) -> Result<Vec<RuleConfig>> {
 
 /// The spec's rollouts exactly as [`rollout`] runs them, without a run folder (`out` and
 /// `video` are not used): what the Python package returns when it is not asked to write one.
-pub fn rollout_records(spec: &RolloutSpec) -> Result<Vec<(RuleKind, Rollout)>> {
+pub fn rollout_records(spec: &RolloutSpec, bars: &dyn Bars) -> Result<Vec<(RuleKind, Rollout)>> {
     let s = setup(spec)?;
     rules(&s, spec)?
         .iter()
-        .map(|rule| Ok((rule.kind, record(&s, rule, usize::MAX)?.0)))
+        .map(|rule| Ok((rule.kind, record(&s, rule, usize::MAX, bars)?.0)))
         .collect()
 }
 
@@ -536,36 +520,40 @@ pub fn demo(
     planner: Option<PlannerKind>,
     budget: (usize, usize),
     video: Option<RenderOptions>,
+    bars: &dyn Bars,
 ) -> Result<RolloutOutcome> {
     std::fs::create_dir_all(out).with_context(|| format!("create {}", out.display()))?;
     let checkpoint = out.join("checkpoint.safetensors");
     std::fs::write(&checkpoint, DEMO_CHECKPOINT)?;
     let (_, ck) = Learner::load(&checkpoint, None)?;
     let steps = ck.meta::<Config>("config")?.eval.steps;
-    rollout(&RolloutSpec {
-        checkpoint,
-        ensemble: vec![],
-        task: Some(Task {
-            env: EnvKind::Cheetah,
-            description: Some("front thigh disabled half-way".into()),
+    rollout(
+        &RolloutSpec {
+            checkpoint,
+            ensemble: vec![],
+            task: Some(Task {
+                env: EnvKind::Cheetah,
+                description: Some("front thigh disabled half-way".into()),
+                steps: Some(steps),
+                mjcf: None,
+                schedule: Schedule::Switch {
+                    at: steps / 2,
+                    before: Perturbation::None,
+                    after: Perturbation::DisabledJoint { joint: 3 },
+                },
+            }),
+            rules: vec![],
+            seed,
             steps: Some(steps),
-            mjcf: None,
-            schedule: Schedule::Switch {
-                at: steps / 2,
-                before: Perturbation::None,
-                after: Perturbation::DisabledJoint { joint: 3 },
-            },
-        }),
-        rules: vec![],
-        seed,
-        steps: Some(steps),
-        precision,
-        planner,
-        budget: (Some(budget.0), Some(budget.1)),
-        adaptation: (None, None),
-        video,
-        out: out.to_path_buf(),
-    })
+            precision,
+            planner,
+            budget: (Some(budget.0), Some(budget.1)),
+            adaptation: (None, None),
+            video,
+            out: out.to_path_buf(),
+        },
+        bars,
+    )
     .map(|mut outcomes| outcomes.remove(0))
 }
 
@@ -621,8 +609,8 @@ pub fn eval_spec(args: &EvalArgs) -> Result<adapt::eval::EvalSpec> {
 }
 
 /// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.
-pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
-    let (table, value) = eval_files(spec)?;
+pub fn eval(spec: &adapt::eval::EvalSpec, json: bool, bars: &dyn Bars) -> Result<()> {
+    let (table, value) = eval_files(spec, bars)?;
     if json {
         println!("{value}");
     } else {
@@ -633,19 +621,18 @@ pub fn eval(spec: &adapt::eval::EvalSpec, json: bool) -> Result<()> {
 
 /// Runs the eval (whatever its folder does not hold yet) and writes `eval.md`, `eval.json` and
 /// the charts, holding the folder's lock; returns the Markdown table and the JSON rows.
-pub fn eval_files(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_json::Value)> {
+pub fn eval_files(spec: &adapt::eval::EvalSpec, bars: &dyn Bars) -> Result<(String, serde_json::Value)> {
     let _lock = RunLock::acquire(&spec.dir)?;
-    eval_files_locked(spec)
+    eval_files_locked(spec, bars)
 }
 
 /// [`eval_files`] for a caller that already holds the folder's lock (the Ray driver).
-pub fn eval_files_locked(spec: &adapt::eval::EvalSpec) -> Result<(String, serde_json::Value)> {
+pub fn eval_files_locked(spec: &adapt::eval::EvalSpec, bars: &dyn Bars) -> Result<(String, serde_json::Value)> {
     let clock = std::time::Instant::now();
-    let bar = bar();
-    bar.set_length(0);
-    let progress = |m: &str| bar.suspend(|| eprintln!("{m}"));
+    bars.start(0, "eval");
+    let progress = |m: &str| bars.println(m);
     let cells = adapt::eval::evaluate(spec, &progress)?;
-    bar.finish_and_clear();
+    bars.finish();
     let base = spec.document.resolve(&spec.overrides)?;
     let table = adapt::eval::markdown(&cells, &spec.methods);
     let errors = adapt::eval::error_markdown(&cells, &spec.methods);

@@ -1,10 +1,11 @@
-//! The `limber` command's library side: what the command line and the Python package share —
+//! Limber's run library: what the command line and the Python package share —
 //! the run folders of `train`, `rollout`, `demo` and `eval` (logs, plots, videos, reports) and the
 //! benchmark workloads of `limber bench` and the criterion benches.
 
 pub mod bench;
 pub mod imitation;
 pub mod plots;
+pub mod progress;
 pub mod run;
 pub mod runlog;
 pub mod video;

@@ -3,13 +3,12 @@
 //! Figure 25) as PNG and SVG.
 
 use crate::plots::{self, err};
+use crate::progress::Bars;
 use anyhow::{Context, Result};
 use imitate::experiment::{self, Experiment, ImitateConfig, Progress, Row};
 use imitate::policy::Method;
-use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 /// The experiment a preset or file describes, opened in `out`.
 pub fn open(preset: &str, file: Option<&Path>, methods: Option<Vec<Method>>, out: &Path) -> Result<Experiment> {
@@ -26,57 +25,39 @@ pub fn open(preset: &str, file: Option<&Path>, methods: Option<Vec<Method>>, out
     Ok(experiment::open(config, out)?)
 }
 
-/// A progress reporter: one bar per phase on a terminal, nothing with `quiet`.
-fn reporter(quiet: bool) -> impl Fn(Progress) + Sync {
-    let bar = Mutex::new(None::<ProgressBar>);
-    move |p: Progress| {
-        if quiet {
-            return;
+/// A progress reporter: one bar per phase on `bars`.
+fn reporter(bars: &dyn Bars) -> impl Fn(Progress) + Sync + '_ {
+    move |p: Progress| match p {
+        Progress::Demos { split, total } => {
+            bars.start(total as u64, &format!("demonstrations ({split:?})").to_lowercase())
         }
-        let mut guard = bar.lock().expect("progress bar");
-        let start = |len: usize, msg: String| {
-            let b = ProgressBar::new(len as u64);
-            b.set_style(
-                ProgressStyle::with_template("{msg:34} {bar:30} {pos}/{len} {elapsed} (ETA {eta})")
-                    .expect("valid template"),
+        Progress::Rendering { split, total } => {
+            bars.start(total as u64, &format!("rendering frames ({split:?})").to_lowercase())
+        }
+        Progress::Demo => bars.inc(1),
+        Progress::Training {
+            method,
+            size,
+            iterations,
+        } => bars.start(iterations as u64, &format!("training {method} on {size} tasks")),
+        Progress::Phase { what, total } => bars.start(total as u64, what),
+        Progress::Iteration(i, _) => bars.set_position(i as u64),
+        Progress::Row(row) => {
+            bars.finish();
+            eprintln!(
+                "{} {}-shot, {} demonstrations: {:.1}% of {}",
+                row.method,
+                row.shots,
+                row.dataset_size,
+                100.0 * row.success,
+                row.trials
             );
-            b.set_message(msg);
-            b
-        };
-        match p {
-            Progress::Demos { split, total } => {
-                *guard = Some(start(total, format!("demonstrations ({split:?})").to_lowercase()))
-            }
-            Progress::Rendering { split, total } => {
-                *guard = Some(start(total, format!("rendering frames ({split:?})").to_lowercase()))
-            }
-            Progress::Demo => guard.iter().for_each(|b| b.inc(1)),
-            Progress::Training {
-                method,
-                size,
-                iterations,
-            } => *guard = Some(start(iterations, format!("training {method} on {size} tasks"))),
-            Progress::Phase { what, total } => *guard = Some(start(total, what.to_string())),
-            Progress::Iteration(i, _) => guard.iter().for_each(|b| b.set_position(i as u64)),
-            Progress::Row(row) => {
-                if let Some(b) = guard.take() {
-                    b.finish_and_clear();
-                }
-                eprintln!(
-                    "{} {}-shot, {} demonstrations: {:.1}% of {}",
-                    row.method,
-                    row.shots,
-                    row.dataset_size,
-                    100.0 * row.success,
-                    row.trials
-                );
-            }
         }
     }
 }
 
-pub fn demos(exp: &Experiment) -> Result<()> {
-    let (train, test) = exp.datasets(&reporter(false))?;
+pub fn demos(exp: &Experiment, bars: &dyn Bars) -> Result<()> {
+    let (train, test) = exp.datasets(&reporter(bars))?;
     for (name, d) in [("train", &train), ("test", &test)] {
         println!(
             "{}: {} tasks x {} demonstrations ({} expert attempts redrawn) in {}",
@@ -90,8 +71,8 @@ pub fn demos(exp: &Experiment) -> Result<()> {
     Ok(())
 }
 
-pub fn train(exp: &Experiment, method: Method, size: Option<usize>, quiet: bool) -> Result<()> {
-    let report = reporter(quiet);
+pub fn train(exp: &Experiment, method: Method, size: Option<usize>, bars: &dyn Bars) -> Result<()> {
+    let report = reporter(bars);
     let (data, _) = exp.datasets(&report)?;
     let frames = exp.frames(&data, &report)?;
     let size = size.unwrap_or(exp.config.data.train_tasks);
@@ -105,8 +86,9 @@ pub fn train(exp: &Experiment, method: Method, size: Option<usize>, quiet: bool)
     Ok(())
 }
 
-pub fn eval(exp: &Experiment, json: bool) -> Result<()> {
-    let rows = exp.run(&reporter(json))?;
+/// The evaluation's table; with `json` one JSON line (give `bars` = [`Quiet`](crate::progress::Quiet)).
+pub fn eval(exp: &Experiment, json: bool, bars: &dyn Bars) -> Result<()> {
+    let rows = exp.run(&reporter(bars))?;
     let md = markdown(&rows);
     std::fs::write(exp.dir.join("eval.md"), &md)?;
     let table = serde_json::json!({ "rows": rows });
