@@ -366,7 +366,7 @@ fn main() -> Result<()> {
                 println!("{}: {n} rollout files rewritten", dir.display());
                 return Ok(());
             }
-            let spec = run::eval_spec(&run::EvalArgs {
+            let spec = runlib::eval::eval_spec(&runlib::eval::EvalArgs {
                 preset,
                 config,
                 planner,
@@ -377,7 +377,7 @@ fn main() -> Result<()> {
                 seed,
                 out,
             })?;
-            run::eval(&spec, json, &Terminal::new())?;
+            runlib::eval::eval(&spec, json, &Terminal::new())?;
         }
         Command::Tasks { json } => {
             if json {

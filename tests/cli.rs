@@ -480,7 +480,7 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
     let cli = adapt::config::Config::from_toml(&toml, "stdout")
         .unwrap()
         .for_this_cpu();
-    let spec = runlib::run::eval_spec(&runlib::run::EvalArgs {
+    let spec = runlib::eval::eval_spec(&runlib::eval::EvalArgs {
         preset: "standard".into(),
         config: None,
         planner: None,

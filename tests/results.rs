@@ -3,7 +3,7 @@
 //! the committed one, on any CPU.
 
 use adapt::eval::{markdown, Cell};
-use runlib::run::{eval_spec, EvalArgs};
+use runlib::eval::{eval_spec, EvalArgs};
 use std::path::{Path, PathBuf};
 
 /// One committed table: its experiment config, the `limber eval` flags, the folder, and the file

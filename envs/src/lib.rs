@@ -6,7 +6,9 @@
 //! reaching domain of meta-imitation.
 
 pub mod env;
+mod kind;
 pub mod mujoco;
+mod obs;
 pub mod perturb;
 pub mod reach;
 pub mod render;

@@ -33,7 +33,7 @@ impl PyEval {
         }
         let methods =
             methods.unwrap_or_else(|| adapt::eval::Method::ALL.iter().map(|m| m.name().to_string()).collect());
-        let spec = run::eval_spec(&EvalArgs {
+        let spec = runlib::eval::eval_spec(&EvalArgs {
             preset: preset.into(),
             config,
             planner: planner.map(|p| parse("planner", p)).transpose()?,
@@ -117,9 +117,9 @@ impl PyEval {
         let locked = self.lock.lock().expect("the lock's mutex").is_some();
         py.detach(|| {
             if locked {
-                run::eval_files_locked(&self.spec, &Quiet)
+                runlib::eval::eval_files_locked(&self.spec, &Quiet)
             } else {
-                run::eval_files(&self.spec, &Quiet)
+                runlib::eval::eval_files(&self.spec, &Quiet)
             }
         })
         .map(|(_, rows)| rows.to_string())

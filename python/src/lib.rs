@@ -23,8 +23,9 @@ use pyo3::exceptions::PyException;
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString, PyTuple};
+use runlib::eval::EvalArgs;
 use runlib::progress::Quiet;
-use runlib::run::{self, EvalArgs, RolloutSpec};
+use runlib::run::{self, RolloutSpec};
 use std::path::PathBuf;
 
 create_exception!(

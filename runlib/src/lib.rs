@@ -3,6 +3,7 @@
 //! benchmark workloads of `limber bench` and the criterion benches.
 
 pub mod bench;
+pub mod eval;
 pub mod imitation;
 pub mod plots;
 pub mod progress;
