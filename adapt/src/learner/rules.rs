@@ -55,8 +55,8 @@ pub trait UpdateRule: Sync {
 /// The rule of `kind`.
 pub fn update_rule(kind: RuleKind) -> &'static dyn UpdateRule {
     match kind {
-        RuleKind::Mb => &Mb,
-        RuleKind::De => &DynamicEval,
+        RuleKind::Mb => &MB,
+        RuleKind::De => &DYNAMIC_EVAL,
         RuleKind::Gbac => &Gbac,
         RuleKind::Rbac => &Rbac,
     }
@@ -78,11 +78,14 @@ fn validation_rng() -> rand::rngs::StdRng {
     rand::rngs::StdRng::seed_from_u64(0x7a11d)
 }
 
-/// MB: one-step regression on batches of transitions; no adaptation.
-pub struct Mb;
+/// One-step regression on batches of transitions: MB (no adaptation) and MB+DE (gradient steps
+/// on the newest transitions at test time), which train alike.
+pub struct OneStep {
+    adapts: bool,
+}
 
-/// MB+DE: MB's training; gradient steps on the newest transitions at test time.
-pub struct DynamicEval;
+pub const MB: OneStep = OneStep { adapts: false };
+pub const DYNAMIC_EVAL: OneStep = OneStep { adapts: true };
 
 /// GBAC: the MAML objective over windows of M past and K future transitions.
 pub struct Gbac;
@@ -90,63 +93,32 @@ pub struct Gbac;
 /// RBAC: an LSTM trained on windows as sequences, adapted by running its state.
 pub struct Rbac;
 
-fn one_step_epoch(
-    learner: &mut Learner,
-    data: &Dataset,
-    cfg: &Config,
-    weights: Option<&[f64]>,
-    mut rng: &mut dyn RngCore,
-) -> f32 {
-    let t = &cfg.train;
-    let (mut sum, mut n) = (0.0, 0);
-    for _ in 0..(data.transitions() / t.batch).max(1) {
-        let xy = learner.xy(&data.sample(t.batch, weights, &mut rng));
-        sum += learner.descend(&learner.loss(&learner.params.vars, &xy));
-        n += 1;
-    }
-    sum / n.max(1) as f32
-}
-
-fn one_step_validation(learner: &Learner, val: &Dataset) -> f32 {
-    let xy = learner.xy(&val.sample(VALIDATION_ROWS, None, &mut validation_rng()));
-    learner.loss(&learner.params.vars, &xy).item()
-}
-
-impl UpdateRule for Mb {
+impl UpdateRule for OneStep {
     fn epoch(
         &self,
         learner: &mut Learner,
         data: &Dataset,
         cfg: &Config,
         weights: Option<&[f64]>,
-        rng: &mut dyn RngCore,
+        mut rng: &mut dyn RngCore,
     ) -> f32 {
-        one_step_epoch(learner, data, cfg, weights, rng)
+        let t = &cfg.train;
+        let (mut sum, mut n) = (0.0, 0);
+        for _ in 0..(data.transitions() / t.batch).max(1) {
+            let xy = learner.xy(&data.sample(t.batch, weights, &mut rng));
+            sum += learner.descend(&learner.loss(&learner.params.vars, &xy));
+            n += 1;
+        }
+        sum / n.max(1) as f32
     }
 
     fn validation_loss(&self, learner: &Learner, val: &Dataset, _: &Config) -> f32 {
-        one_step_validation(learner, val)
-    }
-}
-
-impl UpdateRule for DynamicEval {
-    fn epoch(
-        &self,
-        learner: &mut Learner,
-        data: &Dataset,
-        cfg: &Config,
-        weights: Option<&[f64]>,
-        rng: &mut dyn RngCore,
-    ) -> f32 {
-        one_step_epoch(learner, data, cfg, weights, rng)
-    }
-
-    fn validation_loss(&self, learner: &Learner, val: &Dataset, _: &Config) -> f32 {
-        one_step_validation(learner, val)
+        let xy = learner.xy(&val.sample(VALIDATION_ROWS, None, &mut validation_rng()));
+        learner.loss(&learner.params.vars, &xy).item()
     }
 
     fn steps_parameters(&self) -> bool {
-        true
+        self.adapts
     }
 }
 
