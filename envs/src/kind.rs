@@ -18,25 +18,15 @@ pub enum EnvKind {
     Arm,
 }
 
+names::named!(EnvKind, "env", {
+    Cheetah => "cheetah",
+    CheetahSlope => "cheetah-slope",
+    CheetahPier => "cheetah-pier",
+    Ant => "ant",
+    Arm => "arm",
+});
+
 impl EnvKind {
-    pub const ALL: [EnvKind; 5] = [
-        EnvKind::Cheetah,
-        EnvKind::CheetahSlope,
-        EnvKind::CheetahPier,
-        EnvKind::Ant,
-        EnvKind::Arm,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            EnvKind::Cheetah => "cheetah",
-            EnvKind::CheetahSlope => "cheetah-slope",
-            EnvKind::CheetahPier => "cheetah-pier",
-            EnvKind::Ant => "ant",
-            EnvKind::Arm => "arm",
-        }
-    }
-
     /// The embedded MJCF file (under `envs/assets/`).
     pub fn asset(self) -> &'static str {
         match self {
@@ -59,22 +49,6 @@ impl EnvKind {
             EnvKind::Arm => &ARM_JOINTS,
             _ => &CHEETAH_ACTUATORS,
         }
-    }
-}
-
-impl std::fmt::Display for EnvKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for EnvKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        EnvKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            let names: Vec<_> = EnvKind::ALL.iter().map(|k| k.name()).collect();
-            format!("unknown env '{s}' (one of: {})", names.join(", "))
-        })
     }
 }
 

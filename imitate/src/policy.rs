@@ -27,43 +27,17 @@ pub enum Method {
     LstmAttention,
 }
 
+names::named!(Method, "method", {
+    Mil => "mil",
+    MilNoBt => "mil-no-bt",
+    Contextual => "contextual",
+    Lstm => "lstm",
+    LstmAttention => "lstm-attention",
+});
+
 impl Method {
-    pub const ALL: [Method; 5] = [
-        Method::Mil,
-        Method::MilNoBt,
-        Method::Contextual,
-        Method::Lstm,
-        Method::LstmAttention,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Mil => "mil",
-            Method::MilNoBt => "mil-no-bt",
-            Method::Contextual => "contextual",
-            Method::Lstm => "lstm",
-            Method::LstmAttention => "lstm-attention",
-        }
-    }
-
     pub fn is_mil(self) -> bool {
         matches!(self, Method::Mil | Method::MilNoBt)
-    }
-}
-
-impl std::fmt::Display for Method {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
-            let names: Vec<_> = Self::ALL.iter().map(|m| m.name()).collect();
-            format!("unknown method '{s}' (expected one of {})", names.join(", "))
-        })
     }
 }
 

@@ -22,18 +22,14 @@ pub enum PlannerKind {
     Mppi,
 }
 
+names::named!(PlannerKind, "planner", {
+    RandomShooting => "rs",
+    Cem => "cem",
+    Icem => "icem",
+    Mppi => "mppi",
+});
+
 impl PlannerKind {
-    pub const ALL: [PlannerKind; 4] = [Self::RandomShooting, Self::Cem, Self::Icem, Self::Mppi];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::RandomShooting => "rs",
-            Self::Cem => "cem",
-            Self::Icem => "icem",
-            Self::Mppi => "mppi",
-        }
-    }
-
     /// The planner for `candidates` sequences of `horizon` steps per plan, seeded; with
     /// `refine`, each plan is then refined by the Clarabel QP. `Send`, so a plan may run on
     /// another thread than the one that holds the planner (the Python package plans without the GIL).
@@ -65,21 +61,5 @@ impl PlannerKind {
             Some(config) => Box::new(Refined::new(planner, config)),
             None => planner,
         }
-    }
-}
-
-impl std::fmt::Display for PlannerKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for PlannerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            let names: Vec<_> = Self::ALL.iter().map(|k| k.name()).collect();
-            format!("unknown planner '{s}' (one of: {})", names.join(", "))
-        })
     }
 }

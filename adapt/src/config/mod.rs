@@ -59,35 +59,12 @@ pub enum RuleKind {
     Rbac,
 }
 
-impl RuleKind {
-    pub const ALL: [RuleKind; 4] = [RuleKind::Mb, RuleKind::De, RuleKind::Gbac, RuleKind::Rbac];
-
-    /// The name configs, flags and files use.
-    pub fn name(self) -> &'static str {
-        match self {
-            RuleKind::Mb => "mb",
-            RuleKind::De => "de",
-            RuleKind::Gbac => "gbac",
-            RuleKind::Rbac => "rbac",
-        }
-    }
-}
-
-impl std::fmt::Display for RuleKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for RuleKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        RuleKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            let names: Vec<_> = RuleKind::ALL.iter().map(|k| k.name()).collect();
-            format!("unknown rule '{s}' (one of: {})", names.join(", "))
-        })
-    }
-}
+names::named!(RuleKind, "rule", {
+    Mb => "mb",
+    De => "de",
+    Gbac => "gbac",
+    Rbac => "rbac",
+});
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

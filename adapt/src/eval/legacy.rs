@@ -110,9 +110,7 @@ fn parse_loop(text: &str) -> Option<LoopConfig> {
     }
     let number = |k: &str| fields.get(k)?.parse::<u64>().ok();
     let (precision, planner) = (*fields.get("precision")?, *fields.get("planner")?);
-    let precision = [Precision::F32, Precision::Bf16]
-        .into_iter()
-        .find(|p| format!("{p:?}") == precision)?;
+    let precision = Precision::ALL.into_iter().find(|p| format!("{p:?}") == precision)?;
     let planner = PlannerKind::ALL.into_iter().find(|p| format!("{p:?}") == planner)?;
     // Old eval files planned without a command filter; a filter's text is not read back.
     if fields.get("filter") != Some(&"None") || fields.len() != 10 {

@@ -36,37 +36,14 @@ pub enum Method {
     TrueModel,
 }
 
-impl Method {
-    pub const ALL: [Method; 6] = [
-        Method::Mb,
-        Method::MbDe,
-        Method::Gbac,
-        Method::Rbac,
-        Method::MbOracle,
-        Method::TrueModel,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Mb => "mb",
-            Method::MbDe => "mb-de",
-            Method::Gbac => "gbac",
-            Method::Rbac => "rbac",
-            Method::MbOracle => "mb-oracle",
-            Method::TrueModel => "true-model",
-        }
-    }
-}
-
-impl std::str::FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Method::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
-            let names: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
-            format!("unknown method '{s}' (one of: {})", names.join(", "))
-        })
-    }
-}
+names::named!(Method, "method", {
+    Mb => "mb",
+    MbDe => "mb-de",
+    Gbac => "gbac",
+    Rbac => "rbac",
+    MbOracle => "mb-oracle",
+    TrueModel => "true-model",
+});
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {

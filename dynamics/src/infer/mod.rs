@@ -142,26 +142,7 @@ pub enum Precision {
     Bf16,
 }
 
-impl std::fmt::Display for Precision {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::F32 => "f32",
-            Self::Bf16 => "bf16",
-        })
-    }
-}
-
-impl std::str::FromStr for Precision {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "f32" => Ok(Self::F32),
-            "bf16" => Ok(Self::Bf16),
-            _ => Err(format!("unknown precision '{s}' (one of: f32, bf16)")),
-        }
-    }
-}
+names::named!(Precision, "precision", { F32 => "f32", Bf16 => "bf16" });
 
 /// bf16 inference needs AMX, which only recent Intel CPUs have.
 #[derive(Debug, thiserror::Error)]
