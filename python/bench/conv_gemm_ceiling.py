@@ -6,7 +6,7 @@ conv2d speed bar is measured against on the MIL shapes.
 For each of the three 3 x 3 x 30 stride-2 convolutions of 80 x 64 RGB images (im2col rows x patch
 x filters: 1280N x 27 x 30, 320N x 270 x 30, 80N x 270 x 30) it times the forward product and the
 two backward ones (filters, inputs), as `limber bench conv` counts them, and prints one JSON line
-with their GFLOP/s. (`../shared/peers/run gemm_peak.py` measures one large square-ish GEMM instead.)
+with their GFLOP/s. (A GEMM-peak script that times one large square-ish GEMM measures the other ceiling.)
 """
 
 import argparse

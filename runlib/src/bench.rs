@@ -1,4 +1,4 @@
-//! Benchmark workloads, built like the JAX peers in `../shared/peers/` build theirs: weights
+//! Benchmark workloads, built as the JAX peers (issue 48 moves them into the repository) build theirs: weights
 //! N(0, 1/fan-in), zero biases, standard-normal data, f32.
 
 use std::time::Instant;

@@ -122,10 +122,34 @@ impl UpdateRule for OneStep {
     }
 }
 
-/// Optimizer steps of a window-based epoch: as many meta-batches as the aggregate holds windows.
-fn window_batches(data: &Dataset, cfg: &Config) -> usize {
+/// A window-based epoch: as many meta-batches of `train.meta_batch` windows (M past, K future
+/// transitions) as the aggregate holds, each given to `step`; the mean of its losses.
+fn window_epoch(
+    data: &Dataset,
+    cfg: &Config,
+    weights: Option<&[f64]>,
+    mut rng: &mut dyn RngCore,
+    mut step: impl FnMut(Vec<(Batch, Batch)>) -> f32,
+) -> f32 {
     let t = &cfg.train;
-    (data.transitions() / (t.meta_batch * (t.m + t.k))).max(1)
+    let batches = (data.transitions() / (t.meta_batch * (t.m + t.k))).max(1);
+    let mut sum = 0.0;
+    for _ in 0..batches {
+        let windows = (0..t.meta_batch)
+            .filter_map(|_| data.window(t.m, t.k, weights, &mut rng))
+            .collect();
+        sum += step(windows);
+    }
+    sum / batches as f32
+}
+
+/// The validation paths' windows, the same at every call (a fixed seed).
+fn validation_windows(val: &Dataset, cfg: &Config) -> Vec<(Batch, Batch)> {
+    let t = &cfg.train;
+    let mut rng = validation_rng();
+    (0..VALIDATION_ROWS / (t.m + t.k))
+        .filter_map(|_| val.window(t.m, t.k, None, &mut rng))
+        .collect()
 }
 
 impl UpdateRule for Gbac {
@@ -135,19 +159,17 @@ impl UpdateRule for Gbac {
         data: &Dataset,
         cfg: &Config,
         weights: Option<&[f64]>,
-        mut rng: &mut dyn RngCore,
+        rng: &mut dyn RngCore,
     ) -> f32 {
-        let t = &cfg.train;
-        let (mut sum, mut n) = (0.0, 0);
-        for _ in 0..window_batches(data, cfg) {
-            let windows: Vec<Window<f32>> = (0..t.meta_batch)
-                .filter_map(|_| data.window(t.m, t.k, weights, &mut rng))
+        window_epoch(data, cfg, weights, rng, |windows| {
+            let windows: Vec<Window<f32>> = windows
+                .into_iter()
                 .map(|(past, future)| Window {
                     past: learner.xy(&past),
                     future: learner.xy(&future),
                 })
                 .collect();
-            let l = if learner.psi.is_some() {
+            if learner.psi.is_some() {
                 let (mut g, mut gp, l) = learner.meta_gradient_psi(&windows);
                 learner.add_prior_gradient(&mut g, &windows);
                 learner.step(&mut g);
@@ -170,21 +192,13 @@ impl UpdateRule for Gbac {
                 learner.add_prior_gradient(&mut g, &windows);
                 learner.step(&mut g);
                 l
-            };
-            sum += l;
-            n += 1;
-        }
-        sum / n.max(1) as f32
+            }
+        })
     }
 
     fn validation_loss(&self, learner: &Learner, val: &Dataset, cfg: &Config) -> f32 {
         use rayon::prelude::*;
-        let t = &cfg.train;
-        let mut rng = validation_rng();
-        let windows: Vec<(Batch, Batch)> = (0..VALIDATION_ROWS / (t.m + t.k))
-            .filter_map(|_| val.window(t.m, t.k, None, &mut rng))
-            .collect();
-        let losses: Vec<f32> = windows
+        let losses: Vec<f32> = validation_windows(val, cfg)
             .par_iter()
             .map(|(past, future)| {
                 let phi = learner.adapt(&learner.rule, past);
@@ -206,28 +220,17 @@ impl UpdateRule for Rbac {
         data: &Dataset,
         cfg: &Config,
         weights: Option<&[f64]>,
-        mut rng: &mut dyn RngCore,
+        rng: &mut dyn RngCore,
     ) -> f32 {
-        let t = &cfg.train;
-        let (mut sum, mut n) = (0.0, 0);
-        for _ in 0..window_batches(data, cfg) {
-            let windows: Vec<_> = (0..t.meta_batch)
-                .filter_map(|_| data.window(t.m, t.k, weights, &mut rng))
-                .collect();
+        window_epoch(data, cfg, weights, rng, |windows| {
             let (mut g, l) = learner.sequence_gradient(&windows);
             learner.step(&mut g);
-            sum += l;
-            n += 1;
-        }
-        sum / n.max(1) as f32
+            l
+        })
     }
 
     fn validation_loss(&self, learner: &Learner, val: &Dataset, cfg: &Config) -> f32 {
-        let t = &cfg.train;
-        let mut rng = validation_rng();
-        let windows: Vec<_> = (0..VALIDATION_ROWS / (t.m + t.k))
-            .filter_map(|_| val.window(t.m, t.k, None, &mut rng))
-            .collect();
+        let windows = validation_windows(val, cfg);
         if windows.is_empty() {
             return f32::NAN;
         }
