@@ -160,25 +160,33 @@ enum Command {
         /// repeat the flag for several.
         #[arg(long)]
         task_file: Vec<PathBuf>,
-        /// Comma-separated: mb, mb-de, gbac, rbac, mb-oracle, true-model.
+        /// Comma-separated: mb, mb-de, gbac, rbac, mb-oracle, true-model, random (with
+        /// true-model and random, scores are normalized between them).
         #[arg(
             long,
-            default_value = "mb,mb-de,gbac,rbac,mb-oracle,true-model",
+            default_value = "mb,mb-de,gbac,rbac,mb-oracle,true-model,random",
             value_delimiter = ','
         )]
         methods: Vec<String>,
+        /// Env seeds per model (0…S−1, the same for every training seed).
         #[arg(long, value_parser = at_least_one, default_value_t = 3)]
         seeds: usize,
+        /// Models per (env, rule), trained with seeds SEED, SEED+1, …; the intervals are then
+        /// over training runs.
+        #[arg(long, value_parser = at_least_one, default_value_t = 1)]
+        train_seeds: usize,
+        /// The first training seed, and the offset of the env seeds (SEED·1000 + s).
         #[arg(long)]
         seed: Option<u64>,
         /// The output folder (trained models are cached in OUT/models).
         #[arg(long, default_value = "runs/eval")]
         out: PathBuf,
-        /// Print the table as JSON (task, method, mean and normalized return, per-seed returns).
+        /// Print the table as JSON: `cells` (per task and method the mean, its interval, the
+        /// normalized scores, every return) and `aggregate` (IQM, P(X > MB)).
         #[arg(long)]
         json: bool,
         /// Rewrite the rollout files of a Limber before 2026-12-22 in this eval folder into
-        /// today's hashed keys (running nothing), then stop.
+        /// today's hashed keys and names (running nothing), then stop.
         #[arg(long, value_name = "DIR", exclusive = true)]
         migrate_cache: Option<PathBuf>,
     },
@@ -356,6 +364,7 @@ fn main() -> Result<()> {
             task_file,
             methods,
             seeds,
+            train_seeds,
             seed,
             out,
             json,
@@ -363,7 +372,7 @@ fn main() -> Result<()> {
         } => {
             if let Some(dir) = migrate_cache {
                 let n = adapt::eval::migrate(&dir)?;
-                println!("{}: {n} rollout files rewritten", dir.display());
+                println!("{}: {n} rollout files rewritten or renamed", dir.display());
                 return Ok(());
             }
             let spec = runlib::eval::eval_spec(&runlib::eval::EvalArgs {
@@ -374,6 +383,7 @@ fn main() -> Result<()> {
                 task_files: task_file,
                 methods,
                 seeds,
+                train_seeds,
                 seed,
                 out,
             })?;

@@ -488,6 +488,7 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
         task_files: vec![],
         methods: vec!["gbac".into()],
         seeds: 1,
+        train_seeds: 1,
         seed: None,
         out: std::env::temp_dir().join("limber-config-show"),
     })
@@ -495,7 +496,7 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
     let eval = spec
         .jobs_plan()
         .unwrap()
-        .model("ant-gbac")
+        .model("ant-gbac-s0")
         .unwrap()
         .expect("a model")
         .config;

@@ -82,6 +82,7 @@ fn rebuilt(t: &Committed) -> Vec<Cell> {
         task_files: vec![],
         methods: t.methods.split(',').map(String::from).collect(),
         seeds: 5,
+        train_seeds: 1,
         seed: None,
         out: root().join(t.out),
     })
@@ -98,14 +99,17 @@ fn the_committed_eval_tables_rebuild_from_their_rollouts() {
         let cells = rebuilt(t);
         let committed = std::fs::read_to_string(root().join(t.out).join(t.table)).unwrap();
         if t.table.ends_with(".json") {
+            // Every value the committed table holds comes back (tables written before a field
+            // existed lack it).
             let committed: serde_json::Value = serde_json::from_str(&committed).unwrap();
-            assert_eq!(
-                serde_json::to_value(&cells).unwrap(),
-                committed,
-                "{}/{}",
-                t.out,
-                t.table
-            );
+            let committed = committed.get("cells").unwrap_or(&committed).as_array().unwrap();
+            let rebuilt = serde_json::to_value(&cells).unwrap();
+            assert_eq!(rebuilt.as_array().unwrap().len(), committed.len(), "{}", t.out);
+            for (new, old) in rebuilt.as_array().unwrap().iter().zip(committed) {
+                for (key, value) in old.as_object().unwrap() {
+                    assert_eq!(&new[key], value, "{}/{}: {key} of {}", t.out, t.table, old["task"]);
+                }
+            }
         } else {
             let methods = cells.iter().map(|c| c.method).fold(vec![], |mut v, m| {
                 if !v.contains(&m) {
@@ -140,6 +144,7 @@ fn a_changed_value_of_an_experiment_misses_its_cached_rollouts() {
         task_files: vec![],
         methods: vec!["gbac".into(), "mb".into()],
         seeds: 5,
+        train_seeds: 1,
         seed: None,
         out: root().join("docs/eval-standard/pier-ks4"),
     })
@@ -171,12 +176,18 @@ fn old_rollout_files_migrate_to_the_committed_ones() {
             std::fs::copy(old.join(name), dir.join("rollouts").join(name)).unwrap();
         }
         assert_eq!(adapt::eval::migrate(&dir).unwrap(), names.len());
-        for name in &names {
-            let migrated = std::fs::read_to_string(dir.join("rollouts").join(name)).unwrap();
+        // Under today's names (with the training seed of a learned method's model).
+        let migrated: Vec<_> = std::fs::read_dir(dir.join("rollouts"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(migrated.len(), names.len());
+        for name in &migrated {
+            let text = std::fs::read_to_string(dir.join("rollouts").join(name)).unwrap();
             let committed = root().join("docs").join(folder).join("rollouts").join(name);
             assert_eq!(
-                migrated,
-                std::fs::read_to_string(committed).unwrap(),
+                text,
+                std::fs::read_to_string(&committed).unwrap_or_default(),
                 "{folder}/{name:?}"
             );
         }

@@ -323,7 +323,7 @@ pub fn run(
 
 /// A rollout of uniformly random actions in [-1, 1] (meta-training's iteration 0), and its return.
 pub fn random_path(env: &mut Env, steps: usize, seed: u64) -> Result<(Path, f64), EnvError> {
-    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed);
+    let mut rng = StdRng::seed_from_u64(crate::seeds::random_actions(seed));
     let mut path = Path {
         obs: env.reset(seed)?,
         act: vec![],

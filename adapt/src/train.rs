@@ -8,6 +8,7 @@ use crate::closed_loop::{k_step_error, median, random_path, run, Controller, Loo
 use crate::config::Config;
 use crate::data::{Dataset, Path as DataPath};
 use crate::learner::{Architecture, Learner, LearnerError};
+use crate::seeds::Seeds;
 use dynamics::checkpoint::{Checkpoint, CheckpointError};
 use dynamics::{Params, Tensor};
 use envs::{suite, Env, EnvError, Schedule};
@@ -146,6 +147,23 @@ pub fn history(dir: &Path) -> Result<Vec<IterationReport>, TrainError> {
     Ok(Checkpoint::<f32>::load(dir.join(CHECKPOINT))?.meta("history")?)
 }
 
+/// Where each invocation of a training ran: one JSON line per start or resume in `ran_on.jsonl`.
+pub const RAN_ON: &str = "ran_on.jsonl";
+
+/// Appends this machine and build, from iteration `start` on, to the run folder's [`RAN_ON`].
+fn record_machine(dir: &Path, start: usize) -> Result<(), TrainError> {
+    use std::io::Write;
+    let line = serde_json::json!({ "from_iteration": start, "ran_on": crate::machine::Machine::this() });
+    let path = dir.join(RAN_ON);
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| writeln!(f, "{line}"))
+        .map_err(|source| CheckpointError::Io { path, source })?;
+    Ok(())
+}
+
 /// Trains in `dir` (created if needed). With `resume`, continues after the last checkpoint there.
 pub fn train(
     cfg: &Config,
@@ -188,18 +206,19 @@ pub fn train(
         std::fs::write(&tmp, cfg.to_toml())
             .and_then(|_| std::fs::rename(&tmp, &config))
             .map_err(|source| CheckpointError::Io { path: config, source })?;
-        let mut rng = StdRng::seed_from_u64(cfg.seed);
+        let mut rng = StdRng::seed_from_u64(Seeds(cfg.seed).init());
         let learner = Learner::new(arch.clone(), cfg.rule.clone(), cfg.train.lr, &mut rng);
         (learner, Dataset::new(arch.obs, arch.act), vec![], 0)
     };
+    record_machine(dir, start)?;
     let t = &cfg.train;
     for it in start..t.iterations {
         let clock = std::time::Instant::now();
-        let mut rng = StdRng::seed_from_u64(cfg.seed.wrapping_mul(1_000_003).wrapping_add(it as u64));
+        let mut rng = StdRng::seed_from_u64(Seeds(cfg.seed).iteration(it));
         let n = if it == 0 { t.random_rollouts } else { t.rollouts };
         let mut returns = 0.0;
         for r in 0..n {
-            let seed = cfg.seed * 1_000_000 + (it * 1000 + r) as u64;
+            let seed = Seeds(cfg.seed).collection(it, r);
             env.set_schedule(match &task {
                 Some(task) => task.schedule.clone(),
                 None => Schedule::Sampled(suite::training(cfg.env)),

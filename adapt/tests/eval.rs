@@ -1,4 +1,5 @@
-//! `limber eval`'s table: reproducible for a seed, normalized as the thesis does.
+//! `limber eval`'s table: reproducible for a seed, normalized as the thesis does and between
+//! random actions and the true model, over training seeds as well as env seeds.
 
 use adapt::config::{Config, Document, Overrides};
 use adapt::eval::{evaluate, markdown, EvalSpec, EvalTask, Method};
@@ -24,12 +25,13 @@ fn the_eval_table_is_reproducible_and_normalized() {
         tasks: vec![EvalTask::builtin('k').unwrap()],
         methods: vec![Method::Mb, Method::Gbac, Method::MbOracle, Method::TrueModel],
         seeds: 2,
+        train_seeds: 1,
         dir: dir.clone(),
     };
     let first = evaluate(&spec, &|_| {}).unwrap();
     assert!(
-        dir.join("models/arm-mb/checkpoint.safetensors").exists()
-            && dir.join("models/oracle-k/checkpoint.safetensors").exists()
+        dir.join("models/arm-mb-s0/checkpoint.safetensors").exists()
+            && dir.join("models/oracle-k-s0/checkpoint.safetensors").exists()
     );
     // Again, with the cached models but every rollout run anew: the same numbers.
     let rollouts = dir.join("rollouts");
@@ -45,18 +47,18 @@ fn the_eval_table_is_reproducible_and_normalized() {
         assert_eq!(a.returns.len(), 2);
     }
     // A cached result altered on disk no longer matches its checksum: the eval names the file.
-    let cached = rollouts.join("k-mb-0.json");
+    let cached = rollouts.join("k-mb-t0-0.json");
     let text = std::fs::read_to_string(&cached).unwrap();
     let mut file: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(file["rollout"]["method"], "mb", "the file says what it holds");
     file["outcome"]["ret"] = serde_json::json!(12345.0);
     std::fs::write(&cached, file.to_string()).unwrap();
     let e = evaluate(&spec, &|_| {}).unwrap_err().to_string();
-    assert!(e.contains("k-mb-0.json") && e.contains("checksum"), "{e}");
+    assert!(e.contains("k-mb-t0-0.json") && e.contains("checksum"), "{e}");
     // A file of the text format before hashed keys is named, with the command that rewrites it.
     std::fs::write(&cached, "env = \"arm\"\n---\n{\"ret\":1.0}").unwrap();
     let e = evaluate(&spec, &|_| {}).unwrap_err().to_string();
-    assert!(e.contains("k-mb-0.json") && e.contains("--migrate-cache"), "{e}");
+    assert!(e.contains("k-mb-t0-0.json") && e.contains("--migrate-cache"), "{e}");
     std::fs::write(&cached, &text).unwrap();
     let third = evaluate(&spec, &|_| {}).unwrap();
     for (a, b) in first.iter().zip(&third) {
@@ -78,13 +80,14 @@ fn the_eval_table_is_reproducible_and_normalized() {
         tasks: spec.tasks.clone(),
         methods: spec.methods.clone(),
         seeds: spec.seeds,
+        train_seeds: 1,
         dir: dir.clone(),
     };
     let plan = changed.plan().unwrap();
     let missing: Vec<Method> = plan.missing().iter().map(|j| j.method).collect();
     assert_eq!(missing, [Method::Gbac, Method::Gbac], "only GBAC's rollouts run again");
     let toml = |name: &str| plan.model(name).unwrap().unwrap().config.to_toml();
-    assert!(toml("arm-gbac").contains("prior_weight = 1.0") && !toml("arm-mb").contains("prior_weight"));
+    assert!(toml("arm-gbac-s0").contains("prior_weight = 1.0") && !toml("arm-mb-s0").contains("prior_weight"));
     // GBAC's cells carry its model errors; the true model has none.
     let gbac = first.iter().find(|c| c.method == Method::Gbac).unwrap();
     assert!(gbac.pre_error.is_some() && gbac.post_error.is_some());
@@ -121,6 +124,7 @@ fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
         tasks: vec![EvalTask::from_file(&file).unwrap()],
         methods: vec![Method::Mb, Method::MbOracle, Method::TrueModel],
         seeds: 1,
+        train_seeds: 1,
         dir: dir.join("out"),
     };
     let cells = evaluate(&spec, &|_| {}).unwrap();
@@ -128,7 +132,7 @@ fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
     assert!(cells.iter().all(|c| c.returns[0].is_finite()));
     assert!(markdown(&cells, &spec.methods).contains("| heavy_box | arm | your task |"));
     // The oracle trained on the file's task, written inline in its config.
-    let stored = std::fs::read_to_string(dir.join("out/models/oracle-heavy_box/config.toml")).unwrap();
+    let stored = std::fs::read_to_string(dir.join("out/models/oracle-heavy_box-s0/config.toml")).unwrap();
     let oracle = Config::from_toml(&stored, "stored").unwrap();
     let task = oracle.train.task.and_then(|t| t.task()).expect("an inline task");
     assert_eq!(task.schedule, envs::Task::load(&file).unwrap().schedule);
@@ -137,4 +141,91 @@ fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
     std::fs::copy(&file, &a).unwrap();
     let e = EvalTask::from_file(&a).err().unwrap().to_string();
     assert!(e.contains("longer than one letter"), "{e}");
+}
+
+#[test]
+fn training_seeds_are_models_of_their_own_rolled_out_on_the_same_env_seeds() {
+    let dir = std::env::temp_dir().join(format!("limber-eval-train-seeds-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let spec = |train_seeds| EvalSpec {
+        document: small(),
+        overrides: Overrides::default(),
+        tasks: vec![EvalTask::builtin('k').unwrap()],
+        methods: vec![Method::Mb, Method::MbDe, Method::TrueModel, Method::Random],
+        seeds: 2,
+        train_seeds,
+        dir: dir.clone(),
+    };
+    let one = evaluate(&spec(1), &|_| {}).unwrap();
+    // A second training seed adds its model's rollouts; nothing that ran is run again, and the
+    // methods that train nothing run once per env seed whatever the training seeds.
+    let two = spec(2);
+    let plan = two.plan().unwrap();
+    let missing: Vec<(Method, Option<u64>)> = plan.missing().iter().map(|j| (j.method, j.train_seed)).collect();
+    assert_eq!(
+        missing,
+        [
+            (Method::Mb, Some(1)),
+            (Method::Mb, Some(1)),
+            (Method::MbDe, Some(1)),
+            (Method::MbDe, Some(1))
+        ]
+    );
+    let cells = evaluate(&two, &|_| {}).unwrap();
+    let config = |s: u64| {
+        Config::from_toml(
+            &std::fs::read_to_string(dir.join(format!("models/arm-mb-s{s}/config.toml"))).unwrap(),
+            "stored",
+        )
+        .unwrap()
+    };
+    let (s0, s1) = (config(0), config(1));
+    assert_eq!((s0.seed, s1.seed), (0, 1));
+    assert_eq!(
+        Config { seed: 0, ..s1.clone() }.to_toml(),
+        s0.to_toml(),
+        "the models differ in their seed alone"
+    );
+    // Both models start from the same env seeds.
+    let run_seed = |f: &str| {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("rollouts").join(f)).unwrap()).unwrap();
+        assert!(v["ran_on"]["cpu"].is_string(), "{f} says where it ran");
+        v["rollout"]["run"]["seed"].clone()
+    };
+    assert_eq!(run_seed("k-mb-t0-1.json"), run_seed("k-mb-t1-1.json"));
+    let cell = |m: Method| cells.iter().find(|c| c.method == m).unwrap();
+    let mb = cell(Method::Mb);
+    assert_eq!(
+        (mb.train_runs, mb.train_seeds.clone(), mb.returns.len()),
+        (2, vec![0, 1], 4)
+    );
+    assert_eq!(
+        &mb.returns[..2],
+        &one.iter().find(|c| c.method == Method::Mb).unwrap().returns[..],
+        "training seed 0's runs come first"
+    );
+    let runs = mb.runs();
+    assert_eq!(mb.mean, (stats::mean(&runs[0]) + stats::mean(&runs[1])) / 2.0);
+    assert!(mb.ci95.is_none() && mb.low <= mb.mean && mb.mean <= mb.high);
+    let truth = cell(Method::TrueModel);
+    assert_eq!((truth.train_runs, truth.returns.len()), (1, 2));
+    assert!(truth.ci95.is_some());
+    // Normalized between the anchors: random actions 0, the true model 1.
+    assert_eq!(cell(Method::Random).score.unwrap().estimate, 0.0);
+    assert!((truth.score.unwrap().estimate - 1.0).abs() < 1e-12);
+    let agg = adapt::eval::aggregate(&cells).expect("both anchors ran");
+    assert_eq!(agg.tasks, ["k"]);
+    assert!(agg.iqm.contains_key("mb") && agg.iqm.contains_key("mb-de") && !agg.iqm.contains_key("random"));
+    let p = agg.p_improvement["mb-de"];
+    assert!(
+        (0.0..=1.0).contains(&p.low) && p.low <= p.p && p.p <= p.high && p.high <= 1.0,
+        "{p:?}"
+    );
+    assert_eq!(
+        agg.p_improvement.keys().collect::<Vec<_>>(),
+        ["mb-de"],
+        "only adapting methods"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

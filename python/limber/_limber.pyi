@@ -139,6 +139,7 @@ class Eval:
         task_files: Sequence[StrPath] = (),
         methods: Optional[Sequence[str]] = None,
         seeds: int = 3,
+        train_seeds: int = 1,
         seed: Optional[int] = None,
     ) -> None: ...
     def lock(self) -> None:
@@ -155,4 +156,4 @@ class Eval:
     def store(self, file: str, text: str) -> str:
         """Stores a rollout's outcome in OUT; returns the progress line."""
     def report(self) -> str:
-        """Writes eval.md, eval.json and the charts as ``limber eval`` does; eval.json's rows."""
+        """Writes eval.md, eval.json and the charts as ``limber eval`` does; eval.json's text."""

@@ -68,10 +68,11 @@ def _rollout(args, file, model):
 
 def evaluate(out, *, address=None, progress=print, **eval_args):
     """Runs ``limber eval`` with ``eval_args`` (``preset``, ``config``, ``planner``, ``tasks``,
-    ``task_files``, ``methods``, ``seeds``, ``seed``: the command line's flags) on Ray and writes
-    its run folder ``out``. Connects to ``address`` (``"auto"``, ``"ray://host:10001"``) or uses
-    the Ray already initialized, or starts a local one. Returns eval.json's rows and, per Ray node
-    id, how many rollouts ran there (also in ``OUT/ray.json``)."""
+    ``task_files``, ``methods``, ``seeds``, ``train_seeds``, ``seed``: the command line's flags) on
+    Ray and writes its run folder ``out``. Connects to ``address`` (``"auto"``,
+    ``"ray://host:10001"``) or uses the Ray already initialized, or starts a local one. Returns
+    eval.json (``{"cells", "aggregate"}``) and, per Ray node id, how many rollouts ran there (also
+    in ``OUT/ray.json``)."""
     args = {"out": str(out), **{k: v for k, v in eval_args.items() if v is not None}}
     # Workers may start elsewhere: files by absolute path.
     if "config" in args:
@@ -125,8 +126,9 @@ def main(argv=None):
     e.add_argument("--planner")
     e.add_argument("--tasks")
     e.add_argument("--task-file", action="append", dest="task_files")
-    e.add_argument("--methods", default="mb,mb-de,gbac,rbac,mb-oracle,true-model")
+    e.add_argument("--methods", default="mb,mb-de,gbac,rbac,mb-oracle,true-model,random")
     e.add_argument("--seeds", type=int, default=3)
+    e.add_argument("--train-seeds", type=int, default=1)
     e.add_argument("--seed", type=int)
     e.add_argument("--out", default="runs/eval")
     e.add_argument("--json", action="store_true", help="print the table as one JSON line")
@@ -146,6 +148,7 @@ def main(argv=None):
             task_files=a.task_files,
             methods=a.methods.split(","),
             seeds=a.seeds,
+            train_seeds=a.train_seeds,
             seed=a.seed,
         )
     except LimberError as err:

@@ -15,7 +15,7 @@ pub(crate) struct PyEval {
 impl PyEval {
     /// The arguments of `limber eval`, by the same names.
     #[new]
-    #[pyo3(signature = (out, preset = "quick", config = None, planner = None, tasks = None, task_files = vec![], methods = None, seeds = 3, seed = None))]
+    #[pyo3(signature = (out, preset = "quick", config = None, planner = None, tasks = None, task_files = vec![], methods = None, seeds = 3, train_seeds = 1, seed = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         out: PathBuf,
@@ -26,10 +26,11 @@ impl PyEval {
         task_files: Vec<PathBuf>,
         methods: Option<Vec<String>>,
         seeds: usize,
+        train_seeds: usize,
         seed: Option<u64>,
     ) -> PyResult<Self> {
-        if seeds == 0 {
-            return Err(LimberError::new_err("seeds: at least 1"));
+        if seeds == 0 || train_seeds == 0 {
+            return Err(LimberError::new_err("seeds and train_seeds: at least 1 each"));
         }
         let methods =
             methods.unwrap_or_else(|| adapt::eval::Method::ALL.iter().map(|m| m.name().to_string()).collect());
@@ -41,6 +42,7 @@ impl PyEval {
             task_files,
             methods,
             seeds,
+            train_seeds,
             seed,
             out,
         })
@@ -112,7 +114,7 @@ impl PyEval {
     }
 
     /// Writes eval.md, eval.json and the charts from the cached rollouts exactly as `limber eval`
-    /// does (training and running whatever is still missing here), and returns eval.json's rows.
+    /// does (training and running whatever is still missing here), and returns eval.json's text.
     fn report(&self, py: Python<'_>) -> PyResult<String> {
         let locked = self.lock.lock().expect("the lock's mutex").is_some();
         py.detach(|| {

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod eval;
+pub mod eval_charts;
 pub mod imitation;
 pub mod plots;
 pub mod progress;

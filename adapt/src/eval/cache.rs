@@ -6,6 +6,7 @@
 use super::{EvalError, Method};
 use crate::closed_loop::LoopConfig;
 use crate::config::{Config, RuleConfig};
+use crate::machine::Machine;
 use envs::Schedule;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -45,6 +46,10 @@ pub struct Outcome {
     pub total_return: f64,
     pub pre: Option<f64>,
     pub post: Option<f64>,
+    /// Where it ran (none: a file migrated from before Limber recorded it). Stored beside the
+    /// outcome, outside its checksum.
+    #[serde(skip)]
+    pub ran_on: Option<Machine>,
 }
 
 /// A cache file as it is written.
@@ -54,6 +59,8 @@ struct FileOut<'a> {
     outcome: &'a Outcome,
     /// The hash of the key and the outcome: a file altered by hand is refused.
     checksum: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ran_on: Option<&'a Machine>,
     /// What the key was made from, for a person reading the file (not read back).
     rollout: &'a RolloutKey,
 }
@@ -64,6 +71,7 @@ struct FileIn {
     key: String,
     outcome: Outcome,
     checksum: String,
+    ran_on: Option<Machine>,
 }
 
 fn checksum(key: &str, outcome: &Outcome) -> String {
@@ -88,6 +96,7 @@ pub fn file_text(key: &RolloutKey, outcome: &Outcome) -> String {
         checksum: checksum(&hash, outcome),
         key: &hash,
         outcome,
+        ran_on: outcome.ran_on.as_ref(),
         rollout: key,
     };
     serde_json::to_string_pretty(&file).expect("a cache file serializes") + "\n"
@@ -107,7 +116,11 @@ pub fn parse(path: &Path, text: &str, hash: &str) -> Result<Option<Outcome>, Eva
     if file.checksum != checksum(&file.key, &file.outcome) {
         return Err(corrupt(path, "does not match its checksum"));
     }
-    Ok((file.key == hash).then_some(file.outcome))
+    let outcome = Outcome {
+        ran_on: file.ran_on,
+        ..file.outcome
+    };
+    Ok((file.key == hash).then_some(outcome))
 }
 
 /// The outcome cached at `path` for the key `hash`, if there is one.

@@ -1,8 +1,11 @@
 //! `limber eval --migrate-cache`: rewrites the rollout files of a Limber before 2026-12-22, whose
 //! key was the text of a config and a `Debug` dump of the loop's settings, into the hashed
-//! [`RolloutKey`] files of today, without running anything. Each old key is parsed back into the
-//! values it names and checked: a file this cannot read back exactly is left as it is and named.
+//! [`RolloutKey`] files of today, without running anything, and renames files named before
+//! training seeds were part of a name (`TASK-METHOD-SEED.json`). Each old key is parsed back into
+//! the values it names and checked: a file this cannot read back exactly is left as it is and
+//! named.
 
+use super::plan::rollout_file;
 use super::{cache, rollout_key, EvalError, EvalTask, Method, Outcome};
 use crate::closed_loop::LoopConfig;
 use crate::config::{Document, Overrides};
@@ -11,7 +14,8 @@ use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
 
 /// Rewrites every old-format rollout file in `dir` (an eval folder, or a folder of rollout
-/// files); returns how many it rewrote. Files already in today's format are left alone.
+/// files) and renames every file under an old name; returns how many files it changed. Files
+/// already in today's format and name are left alone.
 pub fn migrate(dir: &Path) -> Result<usize, EvalError> {
     let folder = match dir.join("rollouts") {
         r if r.is_dir() => r,
@@ -24,19 +28,66 @@ pub fn migrate(dir: &Path) -> Result<usize, EvalError> {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .collect();
     files.sort();
-    let mut rewritten = 0;
+    let mut changed = 0;
     for path in files {
         let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
-        if !text.contains("\n---\n") {
+        let new = match text.contains("\n---\n") {
+            true => rewrite(&path, &text)?,
+            false => text.clone(),
+        };
+        let name = folder.join(current_name(&path, &new)?.file_name().expect("a file name"));
+        if new == text && name == path {
             continue;
         }
-        let new = rewrite(&path, &text)?;
-        let tmp = path.with_extension("tmp");
+        if name != path && name.exists() {
+            return Err(EvalError::Spec(format!(
+                "{}: would be renamed {}, which exists; not migrated",
+                path.display(),
+                name.display()
+            )));
+        }
+        let tmp = name.with_extension("tmp");
         std::fs::write(&tmp, new).map_err(|e| io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
-        rewritten += 1;
+        std::fs::rename(&tmp, &name).map_err(|e| io(&name, e))?;
+        if name != path {
+            std::fs::remove_file(&path).map_err(|e| io(&path, e))?;
+        }
+        changed += 1;
     }
-    Ok(rewritten)
+    Ok(changed)
+}
+
+/// The name today's eval gives the rollout in `text` (a file of today's format) found at `path`:
+/// the task from its old name, method, training seed and loop seed from its key.
+fn current_name(path: &Path, text: &str) -> Result<PathBuf, EvalError> {
+    let bad = |what: &str| EvalError::Spec(format!("{}: {what}; not migrated", path.display()));
+    let file: serde_json::Value = serde_json::from_str(text).map_err(|e| bad(&format!("does not parse ({e})")))?;
+    let rollout = &file["rollout"];
+    let method: Method = rollout["method"]
+        .as_str()
+        .and_then(|m| m.parse().ok())
+        .ok_or_else(|| bad("no method in its key"))?;
+    let loop_seed = rollout["run"]["seed"]
+        .as_u64()
+        .ok_or_else(|| bad("no seed in its key"))?;
+    let train_seed = match method.trains() {
+        true => Some(
+            rollout["model"]["seed"]
+                .as_u64()
+                .ok_or_else(|| bad("no training seed in its key"))?,
+        ),
+        false => None,
+    };
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    let task = stem
+        .strip_suffix(&format!("-{loop_seed}"))
+        .map(|s| match train_seed {
+            Some(t) => s.strip_suffix(&format!("-t{t}")).unwrap_or(s),
+            None => s,
+        })
+        .and_then(|s| s.strip_suffix(&format!("-{}", method.name())))
+        .ok_or_else(|| bad("a name not TASK-METHOD[-tTRAIN]-SEED"))?;
+    Ok(rollout_file(task, method, train_seed, loop_seed))
 }
 
 /// The old checksum: the hash of key and value as the file held them.

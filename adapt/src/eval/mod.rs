@@ -1,23 +1,31 @@
-//! The thesis' comparison as one call: methods × test tasks × seeds. Models are trained (or reused
-//! from the cache folder) with one preset per env, the MB oracle on each test task itself; every
-//! rollout is seeded, so the same seed gives the same table. Returns are normalized per task as the
-//! thesis does: MB oracle = 1, the worst method = 0.
+//! The thesis' comparison as one call: methods × test tasks × training seeds × env seeds.
+//! Models are trained (or reused from the cache folder) with one preset per env, the MB oracle on
+//! each test task itself, one model per training seed; every rollout is seeded, so the same seeds
+//! give the same table. Each cell reports the mean over training runs with a two-level bootstrap
+//! interval, the score normalized between random actions (0) and MPC on the true model (1), and
+//! the thesis' normalization (MB oracle = 1, the worst method = 0); [`aggregate`] summarizes
+//! across tasks.
 
 mod cache;
+mod cells;
 mod legacy;
+mod plan;
 mod table;
 
 pub use cache::{Outcome, RolloutKey};
+pub use cells::{aggregate, Aggregate, Cell, Probability};
 pub use legacy::migrate;
-pub use table::{ci95, error_markdown, label, markdown};
+pub use plan::{ModelJob, Plan, RolloutJob};
+pub use table::{ci95, error_markdown, label, markdown, score_markdown};
 
-use crate::closed_loop::{median, run, Controller, LoopConfig};
+use crate::closed_loop::LoopConfig;
 use crate::config::{Config, ConfigError, Document, Overrides, RuleKind, TrainTask};
 use crate::learner::Learner;
-use crate::train::{train, TrainError};
+use crate::train::TrainError;
 use dynamics::infer::Precision;
 use envs::suite::{self, Group};
 use envs::{EnvError, Task, TaskError};
+use mpc::PlannerKind;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -32,8 +40,17 @@ pub enum Method {
     Rbac,
     /// MB trained on the test task itself.
     MbOracle,
-    /// MPC with the true MuJoCo model.
+    /// MPC with the true MuJoCo model: the normalized score's 1.
     TrueModel,
+    /// Uniformly random actions: the normalized score's 0.
+    Random,
+}
+
+impl Method {
+    /// Whether its rollouts need a trained model (and so one per training seed).
+    pub fn trains(self) -> bool {
+        !matches!(self, Method::TrueModel | Method::Random)
+    }
 }
 
 names::named!(Method, "method", {
@@ -43,6 +60,7 @@ names::named!(Method, "method", {
     Rbac => "rbac",
     MbOracle => "mb-oracle",
     TrueModel => "true-model",
+    Random => "random",
 });
 
 #[derive(Debug, thiserror::Error)]
@@ -114,25 +132,6 @@ impl EvalTask {
     }
 }
 
-/// One (task, method) cell of the table.
-#[derive(Clone, Debug, Serialize)]
-pub struct Cell {
-    pub task: String,
-    pub env: String,
-    /// The thesis' figure group (`None`: a user's task).
-    pub group: Option<Group>,
-    pub method: Method,
-    pub returns: Vec<f64>,
-    pub mean: f64,
-    /// Half-width of the 95% confidence interval of the mean (Student's t over the seeds).
-    pub ci95: f64,
-    /// Median over seeds of each rollout's median K-step error before and after adaptation.
-    pub pre_error: Option<f64>,
-    pub post_error: Option<f64>,
-    /// (mean − worst method's mean) / (MB oracle's mean − worst), if the oracle ran.
-    pub normalized: Option<f64>,
-}
-
 pub struct EvalSpec {
     /// The preset or file every model's config is resolved from, for its env and rule.
     pub document: Document,
@@ -140,28 +139,35 @@ pub struct EvalSpec {
     pub overrides: Overrides,
     pub tasks: Vec<EvalTask>,
     pub methods: Vec<Method>,
+    /// Env seeds per model: `0..seeds`, offset by the config's seed as [`Seeds::eval_rollout`]
+    /// says, the same for every training seed.
+    ///
+    /// [`Seeds::eval_rollout`]: crate::seeds::Seeds::eval_rollout
     pub seeds: usize,
+    /// Models per (env, rule), trained with the config's seed, seed + 1, ….
+    pub train_seeds: usize,
     /// Where trained models are cached (`models/…`).
     pub dir: PathBuf,
 }
 
 fn rule_of(method: Method) -> RuleKind {
     match method {
-        Method::Mb | Method::MbDe | Method::MbOracle | Method::TrueModel => RuleKind::Mb,
+        Method::Mb | Method::MbDe | Method::MbOracle | Method::TrueModel | Method::Random => RuleKind::Mb,
         Method::Gbac => RuleKind::Gbac,
         Method::Rbac => RuleKind::Rbac,
     }
 }
 
 /// The config the model of `method` trains with on `task`: the document resolved for the task's
-/// env and the method's rule (and, for the oracle, the task itself); none for the true model.
+/// env and the method's rule (and, for the oracle, the task itself); none for a method that
+/// trains nothing. `overrides` carries the training seed.
 fn model_config(
     doc: &Document,
     overrides: &Overrides,
     method: Method,
     task: &EvalTask,
 ) -> Result<Option<Config>, EvalError> {
-    if method == Method::TrueModel {
+    if !method.trains() {
         return Ok(None);
     }
     let overrides = Overrides {
@@ -173,8 +179,9 @@ fn model_config(
     Ok(Some(doc.resolve(&overrides)?.for_this_cpu()))
 }
 
-/// What determines a rollout of `method` on `task` with the models of `doc` (none: only for the
-/// true model): the model's training config, the rule it adapts with at test time, the loop.
+/// What determines a rollout of `method` on `task` with the models of `doc` (none: only for a
+/// method that trains nothing): the model's training config, the rule it adapts with at test
+/// time, the loop.
 fn rollout_key(
     doc: Option<(&Document, &Overrides)>,
     method: Method,
@@ -183,7 +190,7 @@ fn rollout_key(
 ) -> Result<RolloutKey, EvalError> {
     let model = match doc {
         Some((doc, overrides)) => model_config(doc, overrides, method, task)?,
-        None if method == Method::TrueModel => None,
+        None if !method.trains() => None,
         None => {
             return Err(EvalError::Spec(format!(
                 "a rollout of {} needs a config",
@@ -207,6 +214,18 @@ fn rollout_key(
             precision: Precision::F32,
             ..run
         },
+        // Random actions depend on the task, the length and the seed alone.
+        Method::Random => LoopConfig {
+            candidates: 0,
+            horizon: 0,
+            window: 0,
+            error_horizon: 0,
+            precision: Precision::F32,
+            planner: PlannerKind::ALL[0],
+            refine: false,
+            filter: None,
+            ..run
+        },
         _ => run,
     };
     Ok(RolloutKey {
@@ -219,301 +238,6 @@ fn rollout_key(
     })
 }
 
-/// A model the comparison trains: its run folder's name under `models/` and its config.
-#[derive(Clone, Debug)]
-pub struct ModelJob {
-    pub name: String,
-    pub config: Config,
-}
-
-impl ModelJob {
-    /// Trains the model into `dir` (or loads it, when `dir` holds a finished run of the same
-    /// config; a killed training resumes).
-    pub fn run(&self, dir: &Path) -> Result<Learner, EvalError> {
-        // The values a model was trained with, whatever else the stored file says; test-time
-        // adaptation changes no model.
-        let text = self.config.without_test_adaptation().to_toml();
-        let stale = std::fs::read_to_string(dir.join("config.toml"))
-            .ok()
-            .and_then(|t| Config::from_toml(&t, "cached config").ok())
-            .is_none_or(|stored| stored.without_test_adaptation().to_toml() != text);
-        if stale {
-            let _ = std::fs::remove_dir_all(dir);
-        }
-        Ok(train(&self.config, dir, true, &mut |_, _| {}, |_| {})?)
-    }
-}
-
-/// One (task, method, seed) rollout of the comparison.
-#[derive(Clone, Debug)]
-pub struct RolloutJob {
-    /// Index into the spec's tasks.
-    pub task: usize,
-    pub method: Method,
-    pub seed: u64,
-    /// Where its outcome is cached, relative to the eval folder (`rollouts/…`).
-    pub file: PathBuf,
-    /// What the outcome depends on, stored with it.
-    key: RolloutKey,
-    /// `key`'s hash, the outcome's cache key.
-    hash: String,
-    /// The model it runs (`None`: the true model).
-    pub model: Option<String>,
-}
-
-/// The comparison taken apart: the models to train and the rollouts to run, each runnable on
-/// its own (`limber eval` runs them here, `python -m limber.ray eval` as Ray tasks), and the
-/// table assembled from the cached rollouts.
-pub struct Plan<'a> {
-    spec: &'a EvalSpec,
-    /// The config of each task's env (its `per_env` settings merged in).
-    configs: Vec<Config>,
-    /// Every rollout of the table and its cached outcome, if there is one.
-    rollouts: Vec<(RolloutJob, Option<Outcome>)>,
-}
-
-impl EvalSpec {
-    /// The plan of the comparison, with what the eval folder already holds.
-    pub fn plan(&self) -> Result<Plan<'_>, EvalError> {
-        self.plan_reading(true)
-    }
-
-    /// The plan without reading the folder (every rollout counted missing): enough to run or
-    /// store one job, which would otherwise read every cached rollout each time.
-    pub fn jobs_plan(&self) -> Result<Plan<'_>, EvalError> {
-        self.plan_reading(false)
-    }
-
-    fn plan_reading(&self, read_cache: bool) -> Result<Plan<'_>, EvalError> {
-        let tasks = &self.tasks;
-        if self.methods.is_empty() || self.seeds == 0 || tasks.is_empty() {
-            return Err(EvalError::Spec("no tasks, no methods or no seeds".into()));
-        }
-        for (i, t) in tasks.iter().enumerate() {
-            if tasks[..i].iter().any(|u| u.id == t.id) {
-                return Err(EvalError::Spec(format!("task {} is listed twice", t.label())));
-            }
-        }
-        let configs: Vec<Config> = tasks
-            .iter()
-            .map(|t| {
-                let overrides = Overrides {
-                    env: Some(t.task.env),
-                    ..self.overrides.clone()
-                };
-                Ok::<_, ConfigError>(self.document.resolve(&overrides)?.for_this_cpu())
-            })
-            .collect::<Result<_, _>>()?;
-        let mut plan = Plan {
-            spec: self,
-            configs,
-            rollouts: vec![],
-        };
-        for t in 0..tasks.len() {
-            for &method in &self.methods {
-                for seed in 0..self.seeds as u64 {
-                    let job = plan.rollout_job(t, method, seed)?;
-                    // A finished rollout is kept, so a killed eval (or one run in parts) redoes
-                    // nothing.
-                    let cached = match read_cache {
-                        true => cache::cached(&self.dir.join(&job.file), &job.hash)?,
-                        false => None,
-                    };
-                    plan.rollouts.push((job, cached));
-                }
-            }
-        }
-        Ok(plan)
-    }
-}
-
-impl Plan<'_> {
-    fn loop_cfg(&self, t: usize, seed: u64) -> LoopConfig {
-        LoopConfig::test(
-            &self.configs[t],
-            self.spec.tasks[t].task.steps(),
-            self.configs[t].seed * 1000 + seed,
-        )
-    }
-
-    /// The model a (task, method) cell runs: the oracle trains on the task itself, every other
-    /// learned method shares one model per env and rule.
-    fn model_job(&self, t: usize, method: Method) -> Result<Option<ModelJob>, EvalError> {
-        let task = &self.spec.tasks[t];
-        Ok(
-            model_config(&self.spec.document, &self.spec.overrides, method, task)?.map(|config| {
-                let name = match method {
-                    Method::MbOracle => format!("oracle-{}", task.id),
-                    _ => format!("{}-{}", task.task.env, config.rule.kind),
-                };
-                ModelJob { name, config }
-            }),
-        )
-    }
-
-    fn rollout_job(&self, t: usize, method: Method, seed: u64) -> Result<RolloutJob, EvalError> {
-        let task = &self.spec.tasks[t];
-        let loop_cfg = self.loop_cfg(t, seed);
-        let file = Path::new("rollouts").join(format!("{}-{}-{}.json", task.id, method.name(), loop_cfg.seed));
-        let key = rollout_key(
-            Some((&self.spec.document, &self.spec.overrides)),
-            method,
-            task,
-            loop_cfg,
-        )?;
-        Ok(RolloutJob {
-            task: t,
-            method,
-            seed,
-            file,
-            hash: key.hash(),
-            key,
-            model: self.model_job(t, method)?.map(|m| m.name),
-        })
-    }
-
-    /// Every rollout of the table.
-    pub fn jobs(&self) -> impl Iterator<Item = &RolloutJob> {
-        self.rollouts.iter().map(|(j, _)| j)
-    }
-
-    /// The rollouts whose outcome is not cached yet.
-    pub fn missing(&self) -> Vec<&RolloutJob> {
-        self.rollouts
-            .iter()
-            .filter(|(_, o)| o.is_none())
-            .map(|(j, _)| j)
-            .collect()
-    }
-
-    /// The models that the missing rollouts need, each once, in table order.
-    pub fn models(&self) -> Result<Vec<ModelJob>, EvalError> {
-        let mut models: Vec<ModelJob> = vec![];
-        for job in self.missing() {
-            if let Some(m) = self.model_job(job.task, job.method)? {
-                if !models.iter().any(|n| n.name == m.name) {
-                    models.push(m);
-                }
-            }
-        }
-        Ok(models)
-    }
-
-    /// The model `name` of this table (needed or not), if it has one.
-    pub fn model(&self, name: &str) -> Result<Option<ModelJob>, EvalError> {
-        for job in self.jobs() {
-            if job.model.as_deref() == Some(name) {
-                return self.model_job(job.task, job.method);
-            }
-        }
-        Ok(None)
-    }
-
-    /// A model's run folder in the eval folder.
-    pub fn model_dir(&self, name: &str) -> PathBuf {
-        self.spec.dir.join("models").join(name)
-    }
-
-    /// Runs one rollout (with `learner`, the job's model, unless it is the true model's) and
-    /// returns what its cache file holds, to be stored with [`Plan::store`].
-    pub fn run_rollout(&self, job: &RolloutJob, learner: Option<&Learner>) -> Result<String, EvalError> {
-        // The rollout runs from its key: what determines it is what it is cached under.
-        let key = &job.key;
-        let mut env = self.spec.tasks[job.task].task.env()?;
-        let controller = match (&key.rule, learner) {
-            (None, _) => Controller::TrueModel,
-            (Some(rule), Some(learner)) => Controller::Learned {
-                members: std::slice::from_ref(learner),
-                rule,
-            },
-            (Some(_), None) => {
-                return Err(EvalError::Spec(format!(
-                    "rollout of {} needs its model",
-                    job.method.name()
-                )));
-            }
-        };
-        let r = run(controller, &mut env, &key.run, |_, _| {})?;
-        let o = Outcome {
-            total_return: r.total_return,
-            pre: r.pre_error_median(),
-            post: r.post_error_median(),
-        };
-        Ok(cache::file_text(key, &o))
-    }
-
-    /// Stores a rollout's outcome (the text [`Plan::run_rollout`] returned) in the eval folder,
-    /// atomically; a text that is not this job's is refused.
-    pub fn store(&self, job: &RolloutJob, text: &str) -> Result<String, EvalError> {
-        let path = self.spec.dir.join(&job.file);
-        let o = cache::parse(&path, text, &job.hash)?
-            .ok_or_else(|| EvalError::Spec(format!("{}: an outcome of another rollout", path.display())))?;
-        let io = |e: std::io::Error| EvalError::Spec(format!("write {}: {e}", path.display()));
-        std::fs::create_dir_all(path.parent().expect("a file in a folder")).map_err(io)?;
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text).map_err(io)?;
-        std::fs::rename(&tmp, &path).map_err(io)?;
-        Ok(format!(
-            "{} {} seed {}: return {:.1}",
-            self.spec.tasks[job.task].label(),
-            job.method.name(),
-            job.key.run.seed,
-            o.total_return
-        ))
-    }
-
-    /// The table, from the eval folder's cached rollouts (an error names the first one missing).
-    pub fn cells(&self) -> Result<Vec<Cell>, EvalError> {
-        let dir = &self.spec.dir;
-        let outcomes: Vec<Outcome> = self
-            .rollouts
-            .iter()
-            .map(|(job, cached)| match cached {
-                Some(o) => Ok(o.clone()),
-                None => cache::cached(&dir.join(&job.file), &job.hash)?
-                    .ok_or_else(|| EvalError::Spec(format!("{} has not run yet", dir.join(&job.file).display()))),
-            })
-            .collect::<Result<_, _>>()?;
-        let mut cells: Vec<Cell> = vec![];
-        for (t, task) in self.spec.tasks.iter().enumerate() {
-            for &method in &self.spec.methods {
-                let os: Vec<&Outcome> = self
-                    .rollouts
-                    .iter()
-                    .zip(&outcomes)
-                    .filter(|((j, _), _)| j.task == t && j.method == method)
-                    .map(|(_, o)| o)
-                    .collect();
-                let rs: Vec<f64> = os.iter().map(|o| o.total_return).collect();
-                cells.push(Cell {
-                    task: task.id.clone(),
-                    env: task.task.env.to_string(),
-                    group: task.group,
-                    method,
-                    mean: rs.iter().sum::<f64>() / rs.len() as f64,
-                    ci95: ci95(&rs),
-                    returns: rs,
-                    normalized: None,
-                    pre_error: median(os.iter().filter_map(|o| o.pre)),
-                    post_error: median(os.iter().filter_map(|o| o.post)),
-                });
-            }
-            let row = &mut cells[t * self.spec.methods.len()..];
-            let worst = row.iter().map(|c| c.mean).fold(f64::INFINITY, f64::min);
-            if let Some(oracle) = row.iter().find(|c| c.method == Method::MbOracle).map(|c| c.mean) {
-                for c in row.iter_mut() {
-                    c.normalized = Some(if oracle > worst {
-                        (c.mean - worst) / (oracle - worst)
-                    } else {
-                        1.0
-                    });
-                }
-            }
-        }
-        Ok(cells)
-    }
-}
-
 /// Runs the comparison here; `progress(message)` is called as models are trained and rollouts
 /// finish. Models train in order (training itself is parallel inside), and only those that a
 /// missing rollout needs: a table whose rollouts are all cached is rebuilt without any.
@@ -521,7 +245,7 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
     let plan = spec.plan()?;
     // Learned models plan in the config's arithmetic; MPC on the true model simulates in f64.
     for job in plan.missing().iter().filter(|j| j.model.is_some()) {
-        plan.configs[job.task].check_hardware(spec.document.source())?;
+        plan.config(job.task).check_hardware(spec.document.source())?;
     }
     let mut models: Vec<(String, Learner)> = vec![];
     for job in plan.models()? {

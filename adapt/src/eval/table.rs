@@ -1,7 +1,8 @@
-//! The comparison as tables: Markdown rows of mean ± 95% interval per method, the model errors
-//! before and after adaptation.
+//! The comparison as tables: Markdown rows of the mean and its 95% interval per method, the
+//! normalized scores with the aggregate across tasks, the model errors before and after
+//! adaptation.
 
-use super::{Cell, Method};
+use super::{Aggregate, Cell, Method};
 
 /// A task id as tables show it: "(a)" for a thesis task's letter, a user's task by its name.
 pub fn label(id: &str) -> String {
@@ -65,7 +66,9 @@ pub fn error_markdown(cells: &[Cell], methods: &[Method]) -> String {
     s
 }
 
-/// The table as Markdown: one row per task, mean ± 95% interval (normalized) per method.
+/// The table as Markdown: one row per task and per method the mean, its 95% interval (± the
+/// half-width over env seeds for one training run, [low, high] over training runs) and the
+/// thesis' normalized return.
 pub fn markdown(cells: &[Cell], methods: &[Method]) -> String {
     let mut s = String::from("| task | env | group |");
     for m in methods {
@@ -87,14 +90,61 @@ pub fn markdown(cells: &[Cell], methods: &[Method]) -> String {
         );
         for m in methods {
             match row.iter().find(|c| c.method == *m) {
-                Some(c) => match c.normalized {
-                    Some(n) => s += &format!(" {:.1} ± {:.1} ({n:.2}) |", c.mean, c.ci95),
-                    None => s += &format!(" {:.1} ± {:.1} |", c.mean, c.ci95),
-                },
+                Some(c) => {
+                    s += &match c.ci95 {
+                        Some(h) => format!(" {:.1} ± {h:.1}", c.mean),
+                        None => format!(" {:.1} [{:.1}, {:.1}]", c.mean, c.low, c.high),
+                    };
+                    s += &match c.normalized {
+                        Some(n) => format!(" ({n:.2}) |"),
+                        None => " |".into(),
+                    };
+                }
                 None => s += " — |",
             }
         }
         s += "\n";
     }
     s
+}
+
+/// Normalized scores (random actions = 0, true model = 1) per task and method with their 95%
+/// intervals, and a last row of each method's IQM across the aggregated tasks; empty without
+/// both anchors.
+pub fn score_markdown(cells: &[Cell], methods: &[Method], aggregate: Option<&Aggregate>) -> String {
+    let Some(agg) = aggregate else {
+        return String::new();
+    };
+    let shown: Vec<Method> = methods
+        .iter()
+        .copied()
+        .filter(|m| agg.iqm.contains_key(m.name()))
+        .collect();
+    let mut s = String::from("| task |");
+    for m in &shown {
+        s += &format!(" {} |", m.name());
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(shown.len());
+    s += "\n";
+    let interval = |i: &stats::Interval| format!(" {:.2} [{:.2}, {:.2}] |", i.estimate, i.low, i.high);
+    for t in &agg.tasks {
+        s += &format!("| {} |", label(t));
+        for m in &shown {
+            match cells
+                .iter()
+                .find(|c| &c.task == t && c.method == *m)
+                .and_then(|c| c.score.as_ref())
+            {
+                Some(i) => s += &interval(i),
+                None => s += " — |",
+            }
+        }
+        s += "\n";
+    }
+    s += "| **IQM** |";
+    for m in &shown {
+        s += &interval(&agg.iqm[m.name()]);
+    }
+    s + "\n"
 }
