@@ -175,6 +175,15 @@ enum Command {
         /// over training runs.
         #[arg(long, value_parser = at_least_one, default_value_t = 1)]
         train_seeds: usize,
+        /// Train nothing: run only the rollouts whose models OUT/models holds finished (e.g.
+        /// trained apart with `limber train --out OUT/models/NAME`), and name those still
+        /// missing (exit status 1 until none is).
+        #[arg(long)]
+        trained_only: bool,
+        /// Print which models OUT holds trained and how many rollouts it has cached per
+        /// method, running nothing.
+        #[arg(long)]
+        status: bool,
         /// The first training seed, and the offset of the env seeds (SEED·1000 + s).
         #[arg(long)]
         seed: Option<u64>,
@@ -365,6 +374,8 @@ fn main() -> Result<()> {
             methods,
             seeds,
             train_seeds,
+            trained_only,
+            status,
             seed,
             out,
             json,
@@ -384,9 +395,14 @@ fn main() -> Result<()> {
                 methods,
                 seeds,
                 train_seeds,
+                trained_only,
                 seed,
                 out,
             })?;
+            if status {
+                print!("{}", runlib::eval::status(&spec)?);
+                return Ok(());
+            }
             runlib::eval::eval(&spec, json, &Terminal::new())?;
         }
         Command::Tasks { json } => {

@@ -316,6 +316,7 @@ fn counts_of_zero_are_refused_at_parse_time_naming_the_argument() {
         &["rollout", "--checkpoint", "x", "--inner-steps", "0"],
         &["rollout", "--checkpoint", "x", "--alpha", "0"],
         &["eval", "--seeds", "0"],
+        &["eval", "--train-seeds", "0"],
         &["bench", "mpc", "--candidates", "0"],
         &["bench", "imitate", "--meta-batch", "0"],
         &["rollout", "--checkpoint", "x", "--video-size", "321x240"],
@@ -330,6 +331,49 @@ fn counts_of_zero_are_refused_at_parse_time_naming_the_argument() {
         // Refused before anything ran: the checkpoint "x" was never opened.
         assert!(!err.contains("checkpoint"), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn eval_status_says_what_a_study_holds_and_trained_only_what_it_waits_for() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/adapt/tests/small.toml");
+    let dir = temp("eval-status");
+    let eval = |extra: &str| {
+        let mut args = vec![
+            "eval",
+            "--config",
+            config,
+            "--tasks",
+            "k",
+            "--methods",
+            "mb,random",
+            "--seeds",
+            "1",
+            "--train-seeds",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.push(extra);
+        limber(&args)
+    };
+    let (ok, out, err) = eval("--status");
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("model arm-mb-s0: not trained")
+            && out.contains("model arm-mb-s1: not trained")
+            && out.contains("rollouts mb: 0 of 2 cached")
+            && out.contains("rollouts random: 0 of 1 cached"),
+        "{out}"
+    );
+    assert!(!dir.join("rollouts").exists(), "--status runs nothing");
+    // --trained-only runs what needs no model, and names the models the rest wait for.
+    let (ok, _, err) = eval("--trained-only");
+    assert!(!ok && err.contains("arm-mb-s0, arm-mb-s1"), "{err}");
+    let (_, out, _) = eval("--status");
+    assert!(
+        out.contains("rollouts random: 1 of 1 cached") && out.contains("rollouts mb: 0 of 2"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -489,6 +533,7 @@ fn config_show_names_each_values_source_and_resolves_as_eval_and_train_do() {
         methods: vec!["gbac".into()],
         seeds: 1,
         train_seeds: 1,
+        trained_only: false,
         seed: None,
         out: std::env::temp_dir().join("limber-config-show"),
     })

@@ -83,6 +83,7 @@ fn rebuilt(t: &Committed) -> Vec<Cell> {
         methods: t.methods.split(',').map(String::from).collect(),
         seeds: 5,
         train_seeds: 1,
+        trained_only: false,
         seed: None,
         out: root().join(t.out),
     })
@@ -145,6 +146,7 @@ fn a_changed_value_of_an_experiment_misses_its_cached_rollouts() {
         methods: vec!["gbac".into(), "mb".into()],
         seeds: 5,
         train_seeds: 1,
+        trained_only: false,
         seed: None,
         out: root().join("docs/eval-standard/pier-ks4"),
     })

@@ -6,6 +6,7 @@
 pub mod closed_loop;
 pub mod config;
 pub mod data;
+pub mod diagnostics;
 pub mod eval;
 pub mod learner;
 pub mod machine;

@@ -142,6 +142,14 @@ fn load_data(path: &Path, obs: usize, act: usize, paths: usize) -> Result<Datase
     Ok(data)
 }
 
+/// How many iterations the run in `dir` has finished (`None`: no readable checkpoint).
+pub fn iterations_done(dir: &Path) -> Option<usize> {
+    Checkpoint::<f32>::load(dir.join(CHECKPOINT))
+        .ok()?
+        .meta("iterations_done")
+        .ok()
+}
+
 /// The learning curve of a training run: every finished iteration's report, from its checkpoint.
 pub fn history(dir: &Path) -> Result<Vec<IterationReport>, TrainError> {
     Ok(Checkpoint::<f32>::load(dir.join(CHECKPOINT))?.meta("history")?)

@@ -26,6 +26,7 @@ fn the_eval_table_is_reproducible_and_normalized() {
         methods: vec![Method::Mb, Method::Gbac, Method::MbOracle, Method::TrueModel],
         seeds: 2,
         train_seeds: 1,
+        trained_only: false,
         dir: dir.clone(),
     };
     let first = evaluate(&spec, &|_| {}).unwrap();
@@ -81,6 +82,7 @@ fn the_eval_table_is_reproducible_and_normalized() {
         methods: spec.methods.clone(),
         seeds: spec.seeds,
         train_seeds: 1,
+        trained_only: false,
         dir: dir.clone(),
     };
     let plan = changed.plan().unwrap();
@@ -125,6 +127,7 @@ fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
         methods: vec![Method::Mb, Method::MbOracle, Method::TrueModel],
         seeds: 1,
         train_seeds: 1,
+        trained_only: false,
         dir: dir.join("out"),
     };
     let cells = evaluate(&spec, &|_| {}).unwrap();
@@ -147,19 +150,20 @@ fn a_task_file_is_a_row_of_its_own_with_an_oracle_trained_on_it() {
 fn training_seeds_are_models_of_their_own_rolled_out_on_the_same_env_seeds() {
     let dir = std::env::temp_dir().join(format!("limber-eval-train-seeds-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let spec = |train_seeds| EvalSpec {
+    let spec = |train_seeds, trained_only| EvalSpec {
         document: small(),
         overrides: Overrides::default(),
         tasks: vec![EvalTask::builtin('k').unwrap()],
         methods: vec![Method::Mb, Method::MbDe, Method::TrueModel, Method::Random],
         seeds: 2,
         train_seeds,
+        trained_only,
         dir: dir.clone(),
     };
-    let one = evaluate(&spec(1), &|_| {}).unwrap();
+    let one = evaluate(&spec(1, false), &|_| {}).unwrap();
     // A second training seed adds its model's rollouts; nothing that ran is run again, and the
     // methods that train nothing run once per env seed whatever the training seeds.
-    let two = spec(2);
+    let two = spec(2, false);
     let plan = two.plan().unwrap();
     let missing: Vec<(Method, Option<u64>)> = plan.missing().iter().map(|j| (j.method, j.train_seed)).collect();
     assert_eq!(
@@ -171,7 +175,17 @@ fn training_seeds_are_models_of_their_own_rolled_out_on_the_same_env_seeds() {
             (Method::MbDe, Some(1))
         ]
     );
-    let cells = evaluate(&two, &|_| {}).unwrap();
+    // In parts: with --trained-only what can run runs (a lost true-model rollout here), and the
+    // eval names the model the rest wait for instead of training it.
+    let truth_file = dir.join("rollouts/k-true-model-1.json");
+    std::fs::remove_file(&truth_file).unwrap();
+    let e = evaluate(&spec(2, true), &|_| {}).unwrap_err().to_string();
+    assert!(e.contains("4 rollouts wait") && e.contains("arm-mb-s1"), "{e}");
+    assert!(truth_file.exists() && !dir.join("models/arm-mb-s1").exists());
+    // Trained apart (as `limber train --out OUT/models/arm-mb-s1` would), the model is used.
+    let job = plan.model("arm-mb-s1").unwrap().unwrap();
+    adapt::train::train(&job.config, &plan.model_dir("arm-mb-s1"), false, &mut |_, _| {}, |_| {}).unwrap();
+    let cells = evaluate(&spec(2, true), &|_| {}).unwrap();
     let config = |s: u64| {
         Config::from_toml(
             &std::fs::read_to_string(dir.join(format!("models/arm-mb-s{s}/config.toml"))).unwrap(),
@@ -227,5 +241,7 @@ fn training_seeds_are_models_of_their_own_rolled_out_on_the_same_env_seeds() {
         ["mb-de"],
         "only adapting methods"
     );
+    // One task: its own probability is the aggregate's.
+    assert_eq!(agg.p_improvement_per_task["k"]["mb-de"].p, p.p);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -43,6 +43,8 @@ impl PyEval {
             methods,
             seeds,
             train_seeds,
+            // Ray trains the models the eval needs as tasks of their own.
+            trained_only: false,
             seed,
             out,
         })

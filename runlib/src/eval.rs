@@ -22,6 +22,8 @@ pub struct EvalArgs {
     pub seeds: usize,
     /// Models per (env, rule), each with its own training seed.
     pub train_seeds: usize,
+    /// Train nothing; run what the trained models allow.
+    pub trained_only: bool,
     pub seed: Option<u64>,
     pub out: PathBuf,
 }
@@ -60,8 +62,35 @@ pub fn eval_spec(args: &EvalArgs) -> Result<adapt::eval::EvalSpec> {
         methods,
         seeds: args.seeds,
         train_seeds: args.train_seeds,
+        trained_only: args.trained_only,
         dir: args.out.clone(),
     })
+}
+
+/// `limber eval --status`: what the eval folder holds of the comparison and what it still
+/// needs, running nothing: each model (trained or not) and the rollouts cached per method.
+pub fn status(spec: &adapt::eval::EvalSpec) -> Result<String> {
+    let plan = spec.plan()?;
+    let mut s = format!("{}\n", spec.dir.display());
+    for name in plan.model_names() {
+        let job = plan.model(name)?.expect("a model of the plan");
+        let dir = plan.model_dir(name);
+        let state = match (job.trained(&dir), adapt::train::iterations_done(&dir)) {
+            (true, _) => "trained".to_string(),
+            (false, Some(n)) if dir.join("config.toml").exists() => {
+                format!("{n} of {} iterations (or another config)", job.config.train.iterations)
+            }
+            _ => "not trained".into(),
+        };
+        s += &format!("model {name}: {state}\n");
+    }
+    let missing = plan.missing();
+    for m in &spec.methods {
+        let all = plan.jobs().filter(|j| j.method == *m).count();
+        let left = missing.iter().filter(|j| j.method == *m).count();
+        s += &format!("rollouts {}: {} of {all} cached\n", m.name(), all - left);
+    }
+    Ok(s)
 }
 
 /// `limber eval`: the table (Markdown and JSON files, stdout), and bar charts per figure group.
@@ -179,6 +208,19 @@ fn page(
                     verdict(p)
                 );
             }
+            md += "\nPer task (the same, from that task's training runs alone):\n\n";
+            for (task, ps) in &agg.p_improvement_per_task {
+                for (m, p) in ps {
+                    md += &format!(
+                        "- {}: P({m} > mb) = {:.2} [{:.2}, {:.2}]: {}\n",
+                        adapt::eval::label(task),
+                        p.p,
+                        p.low,
+                        p.high,
+                        verdict(p)
+                    );
+                }
+            }
         }
     }
     if runs {
@@ -205,9 +247,7 @@ fn page(
     }
     md += "\n## Where it ran\n\n";
     let plan = spec.plan()?;
-    let mut models: Vec<&str> = plan.jobs().filter_map(|j| j.model.as_deref()).collect();
-    models.dedup();
-    for name in models {
+    for name in plan.model_names() {
         // One line per invocation of the training (a resumed one has several).
         let lines = std::fs::read_to_string(plan.model_dir(name).join(adapt::train::RAN_ON)).unwrap_or_default();
         let runs: Vec<String> = lines

@@ -303,6 +303,31 @@ fn record(s: &Setup, rule: &RuleConfig, stride: usize, bar: &dyn Bars) -> Result
     Ok((rollout, Recording { env, frames }))
 }
 
+/// Rows of the summary's table on what the rule's inner update did (`adapt::diagnostics`), for a
+/// rule that takes gradient steps: measured every 10th step on the window it adapted on and on the
+/// next K transitions.
+fn inner_step_rows(learner: &Learner, rule: &RuleConfig, rollout: &Rollout, cfg: &LoopConfig) -> String {
+    let steps = adapt::learner::update_rule(rule.kind).steps_parameters();
+    let Some(d) = steps
+        .then(|| adapt::diagnostics::inner_steps(learner, rule, &rollout.path, cfg.window, cfg.error_horizon, 10))
+        .flatten()
+    else {
+        return String::new();
+    };
+    format!(
+        "| inner step: one-step loss on the M transitions it adapted on, θ* → φ (median change per step; {n} steps) | {:.5} → {:.5} ({:+.2}%) |\n| inner step: one-step loss on the next K = {k} transitions, θ* → φ | {:.5} → {:.5} ({:+.2}%) |\n| inner step: ‖φ − θ*‖ / ‖θ*‖ (median) | {:.2e} |\n",
+        d.in_sample_before,
+        d.in_sample_after,
+        -100.0 * d.in_sample_drop,
+        d.out_of_sample_before,
+        d.out_of_sample_after,
+        -100.0 * d.out_of_sample_drop,
+        d.relative_step,
+        n = d.steps,
+        k = cfg.error_horizon,
+    )
+}
+
 /// A run folder for one rollout: MCAP log (with `/scene`, and `/camera` when there are frames),
 /// error plots, summary and the resolved config.
 fn write_run(
@@ -336,8 +361,9 @@ fn write_run(
         rollout.records.iter().map(f).sum::<f64>() / rollout.records.len().max(1) as f64
     };
     let loop_cfg = &s.loop_cfg;
+    let inner = inner_step_rows(&s.members[0], rule, rollout, loop_cfg);
     let md = format!(
-        "# Rollout\n\n- checkpoint: `{}`{}\n- env: {}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n\nFiles: {}\n",
+        "# Rollout\n\n- checkpoint: `{}`{}\n- env: {}\n- rule: {:?} (α {}, {} step(s), window M = {})\n- seed: {}, steps: {}, planner: {} {} × {} in {}{}\n\n| quantity | value |\n|---|---|\n| return | {:.2} |\n| median {k}-step error, pre-update (θ*) | {:.4} |\n| median {k}-step error, post-update (φ_t) | {:.4} |\n| mean adapt / plan / env ms per step | {:.2} / {:.2} / {:.3} |\n| candidates dropped (non-finite predictions) | {} |\n{inner}\nFiles: {}\n",
         s.checkpoint.display(),
         match s.members.len() {
             1 => String::new(),

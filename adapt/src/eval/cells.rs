@@ -194,6 +194,8 @@ pub struct Aggregate {
     /// Per adapting method, P(method > MB): the chance that a training run of it scores above
     /// one of MB on a task, averaged over tasks, with a stratified bootstrap interval.
     pub p_improvement: BTreeMap<String, Probability>,
+    /// The same per task (task id → method → P), for claims about one task.
+    pub p_improvement_per_task: BTreeMap<String, BTreeMap<String, Probability>>,
 }
 
 /// The aggregate of `cells` (as [`Plan::cells`] gives them), if some task has both anchors.
@@ -218,6 +220,12 @@ pub fn aggregate(cells: &[Cell]) -> Option<Aggregate> {
     };
     let mut iqm = BTreeMap::new();
     let mut p_improvement = BTreeMap::new();
+    let mut p_improvement_per_task: BTreeMap<String, BTreeMap<String, Probability>> = BTreeMap::new();
+    let probability = |i: Interval| Probability {
+        p: i.estimate,
+        low: i.low,
+        high: i.high,
+    };
     let mb = scores(Method::Mb);
     for m in Method::ALL.into_iter().filter(|m| *m != Method::Random) {
         let Some(s) = scores(m) else { continue };
@@ -227,19 +235,21 @@ pub fn aggregate(cells: &[Cell]) -> Option<Aggregate> {
         );
         if let (Some(mb), true) = (&mb, matches!(m, Method::MbDe | Method::Gbac | Method::Rbac)) {
             let i = stats::p_improvement_interval(&s, mb, bootstrap(&format!("p/{}", m.name())));
-            p_improvement.insert(
-                m.name().to_string(),
-                Probability {
-                    p: i.estimate,
-                    low: i.low,
-                    high: i.high,
-                },
-            );
+            p_improvement.insert(m.name().to_string(), probability(i));
+            for (((task, _, _), x), y) in rows.iter().zip(&s).zip(mb) {
+                let b = bootstrap(&format!("p/{}/{task}", m.name()));
+                let i = stats::p_improvement_interval(std::slice::from_ref(x), std::slice::from_ref(y), b);
+                p_improvement_per_task
+                    .entry(task.to_string())
+                    .or_default()
+                    .insert(m.name().to_string(), probability(i));
+            }
         }
     }
     Some(Aggregate {
         tasks: rows.iter().map(|(t, _, _)| t.to_string()).collect(),
         iqm,
         p_improvement,
+        p_improvement_per_task,
     })
 }

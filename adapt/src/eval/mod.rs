@@ -146,6 +146,9 @@ pub struct EvalSpec {
     pub seeds: usize,
     /// Models per (env, rule), trained with the config's seed, seed + 1, ….
     pub train_seeds: usize,
+    /// Train nothing: run the rollouts whose models `models/` holds finished (a study run in
+    /// parts while its models train elsewhere), and name the models the rest wait for.
+    pub trained_only: bool,
     /// Where trained models are cached (`models/…`).
     pub dir: PathBuf,
 }
@@ -248,24 +251,35 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
         plan.config(job.task).check_hardware(spec.document.source())?;
     }
     let mut models: Vec<(String, Learner)> = vec![];
+    let mut waiting: Vec<String> = vec![];
     for job in plan.models()? {
+        let dir = plan.model_dir(&job.name);
+        if spec.trained_only && !job.trained(&dir) {
+            waiting.push(job.name);
+            continue;
+        }
         progress(&format!("model {}", job.name));
-        let learner = job.run(&plan.model_dir(&job.name))?;
+        let learner = job.run(&dir)?;
         models.push((job.name, learner));
     }
-    let learner = |job: &RolloutJob| {
-        job.model.as_ref().map(|name| {
-            models
-                .iter()
-                .find(|(n, _)| n == name)
-                .map(|(_, l)| l)
-                .expect("trained above")
-        })
-    };
-    plan.missing().par_iter().try_for_each(|job| -> Result<(), EvalError> {
-        let text = plan.run_rollout(job, learner(job))?;
+    let learner = |name: &String| models.iter().find(|(n, _)| n == name).map(|(_, l)| l);
+    let runnable: Vec<&RolloutJob> = plan
+        .missing()
+        .into_iter()
+        .filter(|j| j.model.as_ref().is_none_or(|m| learner(m).is_some()))
+        .collect();
+    let left = plan.missing().len() - runnable.len();
+    runnable.par_iter().try_for_each(|job| -> Result<(), EvalError> {
+        let text = plan.run_rollout(job, job.model.as_ref().and_then(learner))?;
         progress(&plan.store(job, &text)?);
         Ok(())
     })?;
+    if !waiting.is_empty() {
+        return Err(EvalError::Spec(format!(
+            "{left} rollouts wait for models not trained yet in {}: {} (the other rollouts ran; train them with `limber train --out` or without --trained-only)",
+            spec.dir.join("models").display(),
+            waiting.join(", ")
+        )));
+    }
     plan.cells()
 }

@@ -7,7 +7,7 @@ use crate::config::{Config, ConfigError, Overrides};
 use crate::learner::Learner;
 use crate::machine::Machine;
 use crate::seeds::Seeds;
-use crate::train::train;
+use crate::train::{iterations_done, train};
 use std::path::{Path, PathBuf};
 
 /// A model the comparison trains: its run folder's name under `models/` and its config.
@@ -21,17 +21,25 @@ impl ModelJob {
     /// Trains the model into `dir` (or loads it, when `dir` holds a finished run of the same
     /// config; a killed training resumes).
     pub fn run(&self, dir: &Path) -> Result<Learner, EvalError> {
-        // The values a model was trained with, whatever else the stored file says; test-time
-        // adaptation changes no model.
-        let text = self.config.without_test_adaptation().to_toml();
-        let stale = std::fs::read_to_string(dir.join("config.toml"))
-            .ok()
-            .and_then(|t| Config::from_toml(&t, "cached config").ok())
-            .is_none_or(|stored| stored.without_test_adaptation().to_toml() != text);
-        if stale {
+        if !self.same_config(dir) {
             let _ = std::fs::remove_dir_all(dir);
         }
         Ok(train(&self.config, dir, true, &mut |_, _| {}, |_| {})?)
+    }
+
+    /// Whether `dir` holds this model, finished (e.g. trained apart with `limber train --out`).
+    pub fn trained(&self, dir: &Path) -> bool {
+        self.same_config(dir) && iterations_done(dir).is_some_and(|n| n >= self.config.train.iterations)
+    }
+
+    /// Whether the run in `dir` trains with this model's config: the values a model was trained
+    /// with, whatever else the stored file says (test-time adaptation changes no model).
+    fn same_config(&self, dir: &Path) -> bool {
+        let text = self.config.without_test_adaptation().to_toml();
+        std::fs::read_to_string(dir.join("config.toml"))
+            .ok()
+            .and_then(|t| Config::from_toml(&t, "cached config").ok())
+            .is_some_and(|stored| stored.without_test_adaptation().to_toml() == text)
     }
 }
 
@@ -225,6 +233,17 @@ impl Plan<'_> {
             }
         }
         Ok(models)
+    }
+
+    /// Every model of the table (needed or not), each once, in table order.
+    pub fn model_names(&self) -> Vec<&str> {
+        let mut names: Vec<&str> = vec![];
+        for name in self.jobs().filter_map(|j| j.model.as_deref()) {
+            if !names.contains(&name) {
+                names.push(name);
+            }
+        }
+        names
     }
 
     /// The model `name` of this table (needed or not), if it has one.
