@@ -137,7 +137,8 @@ enum Command {
         horizon: usize,
         #[command(flatten)]
         video: VideoArgs,
-        /// Last line: {"return", "pre_error_median", "post_error_median"}.
+        /// A line per rule, MB's then the adapting model's, the last
+        /// {"return", "pre_error_median", "post_error_median", "rule"}.
         #[arg(long)]
         json: bool,
     },
@@ -352,7 +353,7 @@ fn main() -> Result<()> {
             horizon,
             video,
             json,
-        } => print_rollout(
+        } => print_rollouts(
             &run::demo(
                 &out,
                 seed,
@@ -363,7 +364,6 @@ fn main() -> Result<()> {
                 &Terminal::new(),
             )?,
             json,
-            false,
         ),
         Command::Eval {
             preset,

@@ -242,13 +242,20 @@ fn demo_writes_its_log_and_pictures_and_prints_json() {
     let out = temp("demo");
     let (ok, stdout, err) = limber(&["demo", "--out", out.to_str().unwrap(), "--json"]);
     assert!(ok, "{err}");
-    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let (mb, last) = (&lines[0], &lines[1]);
     let (pre, post) = (
         last["pre_error_median"].as_f64().unwrap(),
         last["post_error_median"].as_f64().unwrap(),
     );
-    assert!(last["return"].as_f64().unwrap().is_finite());
+    assert_eq!((mb["rule"].as_str(), last["rule"].as_str()), (Some("mb"), Some("gbac")));
+    assert!(last["return"].as_f64().unwrap().is_finite() && mb["return"].as_f64().unwrap().is_finite());
     assert!(post < pre, "the shipped GBAC model adapts: post {post} vs pre {pre}");
+    assert_eq!(
+        mb["pre_error_median"], mb["post_error_median"],
+        "MB beside it does not adapt"
+    );
+    let out = out.join("gbac");
     for f in [
         "rollout.mcap",
         "errors_histogram.png",
@@ -272,7 +279,7 @@ fn demo_writes_its_log_and_pictures_and_prints_json() {
     let csv = std::fs::read_to_string(out.join("errors.csv")).unwrap();
     assert!(csv.lines().count() > 900 && csv.starts_with("t,k,pre,post"));
     // A checkpoint for another env is refused, naming both.
-    let ck = out.join("checkpoint.safetensors");
+    let ck = out.parent().unwrap().join("checkpoint.safetensors");
     let (ok, _, err) = limber(&[
         "rollout",
         "--checkpoint",

@@ -4,6 +4,7 @@
 use crate::runlog::{ErrorRow, Event};
 use anyhow::{anyhow, Result};
 use plotters::coord::combinators::BindKeyPoints;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -101,24 +102,75 @@ fn histogram<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow
     legend(&mut chart)
 }
 
-/// Both errors over the rollout, with the perturbation events marked.
+/// Steps a rolling median of the errors spans (centred; fewer at the ends).
+const ROLLING: usize = 51;
+
+/// The centred rolling median of `v` over [`ROLLING`] values.
+fn rolling_median(v: &[f64]) -> Vec<f64> {
+    let half = ROLLING / 2;
+    (0..v.len())
+        .map(|i| {
+            let window = &v[i.saturating_sub(half)..(i + half + 1).min(v.len())];
+            adapt::closed_loop::median(window.iter().copied()).expect("a window of at least one value")
+        })
+        .collect()
+}
+
+/// A dashed vertical line at each perturbation event (not one at step 0), its text beside it.
+fn mark_events<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, Y>>,
+    events: &[Event],
+    (bottom, top): (f64, f64),
+    label: bool,
+) -> Result<()> {
+    for (t, what) in events.iter().filter(|(t, _)| *t > 0) {
+        let x = *t as f64;
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x, bottom), (x, top)],
+                6,
+                4,
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?;
+        if label {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!(" {what}"),
+                    (x, top),
+                    ("sans-serif", 14).into_font(),
+                )))
+                .map_err(err)?;
+        }
+    }
+    Ok(())
+}
+
+/// Both errors over the rollout, read at a glance: each step's errors faint, their rolling
+/// medians bold, and below them the rolling median of post / pre (under 1: adapting helped), the
+/// perturbation events marked on both.
 fn over_time<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow], events: &[Event]) -> Result<()> {
     let t_max = rows.iter().map(|r| r.t).max().unwrap_or(1) as f64 + 1.0;
-    let top = rows.iter().map(|r| r.pre.max(r.post)).fold(1e-9, f64::max) * 1.05;
+    let floor = 1e-9;
+    let top = rows.iter().map(|r| r.pre.max(r.post)).fold(floor, f64::max) * 1.6;
     let bottom = rows
         .iter()
         .map(|r| r.pre.min(r.post))
         .fold(f64::INFINITY, f64::min)
-        .max(1e-9)
+        .max(floor)
         / 1.5;
+    let pre: Vec<f64> = rows.iter().map(|r| r.pre.max(floor)).collect();
+    let post: Vec<f64> = rows.iter().map(|r| r.post.max(floor)).collect();
+    let ratio: Vec<f64> = pre.iter().zip(&post).map(|(p, q)| q / p).collect();
+    let (pre_m, post_m, ratio_m) = (rolling_median(&pre), rolling_median(&post), rolling_median(&ratio));
+    let overall = adapt::closed_loop::median(ratio.iter().copied()).unwrap_or(1.0);
     area.fill(&WHITE).map_err(err)?;
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("{}-step model error over the rollout", rows[0].k),
-            ("sans-serif", 22),
-        )
+    let (upper, lower) = area.split_vertically((area.dim_in_pixel().1 as f64 * 0.62) as u32);
+    let k = rows[0].k;
+    let mut chart = ChartBuilder::on(&upper)
+        .caption(format!("{k}-step model error over the rollout"), ("sans-serif", 20))
         .margin(12)
-        .x_label_area_size(40)
+        .x_label_area_size(10)
         .y_label_area_size(60)
         .build_cartesian_2d(
             0.0..t_max,
@@ -127,31 +179,80 @@ fn over_time<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rows: &[ErrorRow
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc("step")
+        .light_line_style(TRANSPARENT)
+        .x_labels(0)
         .y_desc("normalized error")
-        .label_style(("sans-serif", 14))
+        .label_style(("sans-serif", 13))
         .draw()
         .map_err(err)?;
-    for (pick, color, name) in [(0, PRE, "pre-update (θ*)"), (1, POST, "post-update (φ_t)")] {
+    let t = |i: usize| rows[i].t as f64;
+    for (raw, rolled, color) in [(&pre, &pre_m, PRE), (&post, &post_m, POST)] {
         chart
             .draw_series(LineSeries::new(
-                rows.iter()
-                    .map(|r| (r.t as f64, if pick == 0 { r.pre } else { r.post }.max(bottom))),
-                color.stroke_width(1),
+                (0..rows.len()).map(|i| (t(i), raw[i])),
+                color.mix(0.18).stroke_width(1),
             ))
-            .map_err(err)?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], color.stroke_width(2)));
-    }
-    for (t, _) in events.iter().filter(|(t, _)| *t > 0) {
+            .map_err(err)?;
         chart
             .draw_series(LineSeries::new(
-                [(*t as f64, bottom), (*t as f64, top)],
-                BLACK.stroke_width(1),
+                (0..rows.len()).map(|i| (t(i), rolled[i])),
+                color.stroke_width(3),
             ))
             .map_err(err)?;
     }
-    legend(&mut chart)
+    mark_events(&mut chart, events, (bottom, top), true)?;
+    // The key, in the chart's top-left corner above the lines (the axis has headroom there).
+    for (i, (name, color)) in [
+        (format!("pre-update (θ*), rolling median of {ROLLING} steps"), PRE),
+        ("post-update (φ_t), the same".to_string(), POST),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let (x, y) = chart.backend_coord(&(0.0, top));
+        let (ox, oy) = upper.get_base_pixel();
+        upper
+            .draw(&Text::new(
+                name,
+                (x - ox + 10, y - oy + 6 + 18 * i as i32),
+                ("sans-serif", 14).into_font().color(&color),
+            ))
+            .map_err(err)?;
+    }
+    let lo = ratio_m.iter().copied().fold(overall, f64::min).min(0.95) * 0.98;
+    let hi = ratio_m.iter().copied().fold(overall, f64::max).max(1.02) * 1.02;
+    let mut chart = ChartBuilder::on(&lower)
+        .caption(
+            format!("post / pre, rolling median (under 1: adapting helped; median over the rollout {overall:.3})"),
+            ("sans-serif", 16),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max, lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .x_desc("step")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.2}"))
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series(LineSeries::new(
+            vec![(0.0, 1.0), (t_max, 1.0)],
+            BLACK.mix(0.5).stroke_width(1),
+        ))
+        .map_err(err)?;
+    chart
+        .draw_series(LineSeries::new(
+            (0..rows.len()).map(|i| (t(i), ratio_m[i])),
+            POST.stroke_width(2),
+        ))
+        .map_err(err)?;
+    mark_events(&mut chart, events, (lo, hi), false)
 }
 
 /// Writes `errors.csv`, `errors_histogram.{png,svg}` and `errors_over_time.{png,svg}` into `dir`.
@@ -169,9 +270,8 @@ pub fn write_error_plots(dir: &Path, rows: &[ErrorRow], events: &[Event]) -> Res
         dir.join("errors_over_time.svg"),
     ];
     std::fs::write(&written[0], csv)?;
-    let size = (900, 520);
-    png_and_svg!(written[1], written[2], size, |a| histogram(&a, rows));
-    png_and_svg!(written[3], written[4], size, |a| over_time(&a, rows, events));
+    png_and_svg!(written[1], written[2], (900, 520), |a| histogram(&a, rows));
+    png_and_svg!(written[3], written[4], (900, 700), |a| over_time(&a, rows, events));
     Ok(written)
 }
 

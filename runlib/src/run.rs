@@ -538,7 +538,8 @@ pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
 pub const DEMO_BUDGET: (usize, usize) = (150, 10);
 
 /// `limber demo`: the shipped GBAC cheetah, a joint disabled half-way through the rollout,
-/// planned at `budget` (candidates, horizon).
+/// planned at `budget` (candidates, horizon), with the same model not adapting (MB) beside it on
+/// the same seed: `out/mb/` and then `out/gbac/`, and with a video both side by side.
 pub fn demo(
     out: &Path,
     seed: u64,
@@ -547,11 +548,11 @@ pub fn demo(
     budget: (usize, usize),
     video: Option<RenderOptions>,
     bars: &dyn Bars,
-) -> Result<RolloutOutcome> {
+) -> Result<Vec<RolloutOutcome>> {
     std::fs::create_dir_all(out).with_context(|| format!("create {}", out.display()))?;
     let checkpoint = out.join("checkpoint.safetensors");
     std::fs::write(&checkpoint, DEMO_CHECKPOINT)?;
-    let (_, ck) = Learner::load(&checkpoint, None)?;
+    let (learner, ck) = Learner::load(&checkpoint, None)?;
     let steps = ck.meta::<Config>("config")?.eval.steps;
     rollout(
         &RolloutSpec {
@@ -568,7 +569,7 @@ pub fn demo(
                     after: Perturbation::DisabledJoint { joint: 3 },
                 },
             }),
-            rules: vec![],
+            rules: vec![RuleKind::Mb, learner.rule.kind],
             seed,
             steps: Some(steps),
             precision,
@@ -580,5 +581,4 @@ pub fn demo(
         },
         bars,
     )
-    .map(|mut outcomes| outcomes.remove(0))
 }
