@@ -209,3 +209,24 @@ fn old_rollout_files_migrate_to_the_committed_ones() {
     assert_eq!(std::fs::read_to_string(dir.join("b-gbac-3.json")).unwrap(), altered);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_gain_family_trains_on_its_task_file_and_its_test_tasks_lie_inside_it() {
+    let doc = adapt::config::Document::load(&root().join("configs/experiments/cheetah-gains.toml")).unwrap();
+    let cfg = doc.resolve(&adapt::config::Overrides::default()).unwrap();
+    let trains_on = cfg.train.task.and_then(|t| t.task()).expect("a training task").schedule;
+    let file = envs::Task::load(&root().join("configs/tasks/gains-training.toml")).unwrap();
+    assert_eq!(
+        trains_on, file.schedule,
+        "configs/tasks/gains-training.toml is what it trains on"
+    );
+    for name in ["gains-weak-front", "gains-weak-back", "gains-mixed"] {
+        let task = envs::Task::load(&root().join(format!("configs/tasks/{name}.toml"))).unwrap();
+        match task.schedule {
+            envs::Schedule::Fixed(envs::Perturbation::ActuatorGains { gains }) => {
+                assert!(gains.iter().all(|g| (0.3..=1.5).contains(g)), "{name}: {gains:?}")
+            }
+            s => panic!("{name}: {s:?}"),
+        }
+    }
+}

@@ -40,19 +40,23 @@ pub enum EnvError {
     NotReset { env: EnvKind },
 }
 
-/// Agent actions in [-1, 1] to MuJoCo controls: disabled components zeroed, then rescaled to
-/// each actuator's control range (`lb + (a + 1)(ub − lb)/2`) and clipped.
+/// Agent actions in [-1, 1] to MuJoCo controls: each component scaled by its actuator's gain (1
+/// nominal, 0 disabled), then rescaled to the actuator's control range (`lb + (a + 1)(ub − lb)/2`)
+/// and clipped.
 #[derive(Clone, Debug)]
 pub(crate) struct Controls {
     actuators: Vec<usize>,
     ranges: Vec<[f64; 2]>,
-    enabled: Vec<bool>,
+    gains: Vec<f64>,
 }
 
 impl Controls {
     pub(crate) fn write(&self, action: &[f64], ctrl: &mut [f64]) {
         for (i, &a) in action.iter().enumerate() {
-            let a = if self.enabled[i] { a.clamp(-1.0, 1.0) } else { 0.0 };
+            let a = match self.gains[i] {
+                0.0 => 0.0,
+                g => g * a.clamp(-1.0, 1.0),
+            };
             let [lb, ub] = self.ranges[i];
             ctrl[self.actuators[i]] = (lb + (a + 1.0) * (ub - lb) / 2.0).clamp(lb, ub);
         }
@@ -148,7 +152,7 @@ impl Env {
             .collect::<Result<Vec<_>, _>>()?;
         let ranges = actuators.iter().map(|&a| sim.ctrl_range(a)).collect();
         let controls = Controls {
-            enabled: vec![true; actuators.len()],
+            gains: vec![1.0; actuators.len()],
             actuators,
             ranges,
         };
@@ -400,6 +404,11 @@ impl Env {
         let ok = match &p {
             Perturbation::None => true,
             Perturbation::DisabledJoint { joint } => self.kind.is_cheetah() && *joint < CHEETAH_ACTUATORS.len(),
+            Perturbation::ActuatorGains { gains } => {
+                self.kind.is_cheetah()
+                    && gains.len() == CHEETAH_ACTUATORS.len()
+                    && gains.iter().all(|g| g.is_finite() && *g >= 0.0)
+            }
             Perturbation::CrippledLeg { leg, .. } => self.kind == EnvKind::Ant && *leg < 4,
             Perturbation::Terrain(_) => self.kind == EnvKind::CheetahSlope,
             Perturbation::PierBlocks { damping, friction } => {
@@ -415,14 +424,15 @@ impl Env {
         match &p {
             Perturbation::None => {}
             Perturbation::DisabledJoint { joint } => {
-                self.controls.enabled[*joint] = false;
+                self.controls.gains[*joint] = 0.0;
                 let g = geom(CHEETAH_ACTUATORS[*joint]);
                 self.sim.set_geom_rgba(g, RED);
             }
+            Perturbation::ActuatorGains { gains } => self.controls.gains.clone_from(gains),
             Perturbation::CrippledLeg { leg, shrink } => {
                 let first = (2 + 2 * leg) % 8;
-                self.controls.enabled[first] = false;
-                self.controls.enabled[first + 1] = false;
+                self.controls.gains[first] = 0.0;
+                self.controls.gains[first + 1] = 0.0;
                 let [thigh, ankle] = ANT_LEG_GEOMS[*leg].map(geom);
                 if *shrink {
                     for g in [thigh, ankle] {
@@ -456,7 +466,7 @@ impl Env {
     }
 
     fn restore_nominal(&mut self) {
-        self.controls.enabled.iter_mut().for_each(|e| *e = true);
+        self.controls.gains.iter_mut().for_each(|g| *g = 1.0);
         for &(g, size, pos, rgba, friction) in &self.nominal.geoms {
             self.sim.set_geom_size(g, size);
             self.sim.set_geom_pos(g, pos);

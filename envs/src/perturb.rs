@@ -17,6 +17,9 @@ pub enum Perturbation {
     None,
     /// Cheetah: this action component (0 = bthigh … 5 = ffoot) is zeroed.
     DisabledJoint { joint: usize },
+    /// Cheetah: each of the 6 action components (bthigh … ffoot) scaled by its gain (1 nominal,
+    /// 0 disabled): weaker or stronger actuators, a change a single model can only average.
+    ActuatorGains { gains: Vec<f64> },
     /// Ant: leg 0–3's two actions are zeroed; with `shrink`, its thigh and ankle capsules are
     /// halved and the ankle moved onto the thigh (the thesis' "immobilized and shrunk").
     CrippledLeg { leg: usize, shrink: bool },
@@ -37,6 +40,7 @@ impl Perturbation {
             Perturbation::DisabledJoint { joint } => {
                 format!("disabled joint {}", JOINTS.get(*joint).copied().unwrap_or("?"))
             }
+            Perturbation::ActuatorGains { gains } => format!("actuator gains [{}]", join(gains, 2)),
             Perturbation::CrippledLeg { leg, shrink } => {
                 format!("crippled leg {leg}{}", if *shrink { " (shrunk)" } else { "" })
             }
@@ -146,6 +150,8 @@ pub enum Distribution {
     None,
     /// One of these cheetah joints disabled.
     DisabledJoint { joints: Vec<usize> },
+    /// Each cheetah actuator's gain i.i.d. uniform in [low, high].
+    ActuatorGains { gain: (f64, f64) },
     /// One of these ant legs crippled.
     CrippledLeg { legs: Vec<usize>, shrink: bool },
     /// [`Terrain::training`].
@@ -162,6 +168,9 @@ impl Distribution {
         match self {
             Distribution::None => Perturbation::None,
             Distribution::DisabledJoint { joints } => Perturbation::DisabledJoint { joint: pick(joints) },
+            Distribution::ActuatorGains { gain } => Perturbation::ActuatorGains {
+                gains: (0..6).map(|_| rng.random_range(gain.0..=gain.1)).collect(),
+            },
             Distribution::CrippledLeg { legs, shrink } => Perturbation::CrippledLeg {
                 leg: pick(legs),
                 shrink: *shrink,

@@ -170,6 +170,21 @@ pub fn check(env: EnvKind, p: &Perturbation, at: &str) -> Result<(), String> {
             }
             check_joint(*joint, &format!("{at}.joint"))
         }
+        Perturbation::ActuatorGains { gains } => {
+            if !env.is_cheetah() {
+                return Err(wrong_env(env, at, "actuator_gains", "the cheetah envs"));
+            }
+            if gains.len() != 6 {
+                return Err(format!(
+                    "{at}.gains has {} values, the cheetah has 6 actuators",
+                    gains.len()
+                ));
+            }
+            match gains.iter().position(|g| !(g.is_finite() && *g >= 0.0)) {
+                Some(i) => Err(format!("{at}.gains[{i}] = {}: must be a non-negative number", gains[i])),
+                None => Ok(()),
+            }
+        }
         Perturbation::CrippledLeg { leg, .. } => {
             if env != EnvKind::Ant {
                 return Err(wrong_env(env, at, "crippled_leg", "ant"));
@@ -248,6 +263,12 @@ fn check_distribution(env: EnvKind, d: &Distribution, at: &str) -> Result<(), St
                 .iter()
                 .enumerate()
                 .try_for_each(|(i, &j)| check_joint(j, &format!("{at}.joints[{i}]")))
+        }
+        Distribution::ActuatorGains { gain } => {
+            if !env.is_cheetah() {
+                return Err(wrong_env(env, at, "actuator_gains", "the cheetah envs"));
+            }
+            check_range(*gain, &format!("{at}.gain"), 0.0)
         }
         Distribution::CrippledLeg { legs, .. } => {
             if env != EnvKind::Ant {

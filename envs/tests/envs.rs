@@ -114,6 +114,54 @@ fn disabled_joint_zeroes_its_control() {
 }
 
 #[test]
+fn actuator_gains_scale_each_control_and_a_zero_gain_is_a_disabled_joint() {
+    let mut env = Env::new(EnvKind::Cheetah).unwrap();
+    let gains = |g: [f64; 6]| Schedule::Fixed(Perturbation::ActuatorGains { gains: g.to_vec() });
+    env.set_schedule(gains([0.3, 1.5, 0.0, 1.0, 0.5, 1.0]));
+    env.reset(0).unwrap();
+    env.step(&[0.5, 0.5, 0.5, -0.5, 1.0, 2.0]).unwrap();
+    // ctrlrange ±1: gain × the action clipped to [-1, 1], clipped again to the range.
+    let want = [0.15, 0.75, 0.0, -0.5, 0.5, 1.0];
+    assert!(
+        env.ctrl().iter().zip(want).all(|(c, w)| (c - w).abs() < 1e-12),
+        "{:?}",
+        env.ctrl()
+    );
+    let acts = actions(50, 6, 1);
+    let mut run = |s: Schedule| {
+        env.set_schedule(s);
+        rollout(&mut env, 0, &acts)
+    };
+    // Gain 0 on fthigh moves the cheetah exactly as disabling it does; gains of 1, as nothing.
+    let disabled = run(Schedule::Fixed(Perturbation::DisabledJoint { joint: 3 }));
+    assert_eq!(run(gains([1.0, 1.0, 1.0, 0.0, 1.0, 1.0])), disabled);
+    let nominal = run(Schedule::Fixed(Perturbation::None));
+    assert_eq!(run(gains([1.0; 6])), nominal);
+    assert_ne!(run(gains([1.0, 1.0, 1.0, 0.5, 1.0, 1.0])).last(), nominal.last());
+    // A task file names a bad gain; a distribution draws each gain in its range.
+    let dir = std::env::temp_dir().join(format!("limber-gains-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("weak.toml");
+    std::fs::write(&file, "env = \"cheetah\"\n[schedule]\nschedule = \"fixed\"\nkind = \"actuator_gains\"\ngains = [1, 1, -0.5, 1, 1, 1]\n").unwrap();
+    let e = envs::Task::load(&file).unwrap_err().to_string();
+    assert!(e.contains("weak.toml") && e.contains("gains[2] = -0.5"), "{e}");
+    let d = envs::perturb::Distribution::ActuatorGains { gain: (0.3, 1.5) };
+    let mut rng = StdRng::seed_from_u64(0);
+    for _ in 0..20 {
+        match d.sample(&mut rng) {
+            Perturbation::ActuatorGains { gains } => {
+                assert!(
+                    gains.len() == 6 && gains.iter().all(|g| (0.3..=1.5).contains(g)),
+                    "{gains:?}"
+                )
+            }
+            p => panic!("{p:?}"),
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn ant_controls_are_rescaled_and_legs_crippled() {
     let mut env = Env::new(EnvKind::Ant).unwrap();
     env.set_schedule(Schedule::Fixed(Perturbation::CrippledLeg { leg: 3, shrink: true }));
