@@ -11,6 +11,15 @@ pub mod qp;
 pub mod rollout;
 pub mod shooting;
 
+/// The thesis' planner budgets (candidate sequences, horizon): the presets' values, and the
+/// defaults of every tool that plans without a config (`limber bench`, Python's `Planner`).
+pub mod budget {
+    /// Training rollouts (thesis B.1: n_A × H = 1000 × 10).
+    pub const TRAINING: (usize, usize) = (1000, 10);
+    /// Test rollouts (2500 × 15).
+    pub const TEST: (usize, usize) = (2500, 15);
+}
+
 pub use cem::{Cem, CemConfig, Icem};
 pub use choice::PlannerKind;
 pub use filter::{CommandFilter, Limits};

@@ -50,7 +50,7 @@ pub(crate) fn build<D: mpc::BatchDynamics + 'static>(
 impl PyPlanner {
     /// Over a learned model: `model` is a `Learner`; over the true model: an `Env`.
     #[new]
-    #[pyo3(signature = (model, planner = "rs", candidates = 1000, horizon = 10, seed = 0, refine = false, precision = "f32"))]
+    #[pyo3(signature = (model, planner = "rs", candidates = mpc::budget::TRAINING.0, horizon = mpc::budget::TRAINING.1, seed = 0, refine = false, precision = "f32"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         model: &Bound<'_, PyAny>,

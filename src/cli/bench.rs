@@ -15,7 +15,8 @@ use runlib::video;
 pub enum Bench {
     /// The tape-free batched MLP forward on all cores.
     Model {
-        #[arg(long, value_parser = at_least_one, default_value_t = 2500)]
+        /// Rows of the forward (a plan's candidate sequences).
+        #[arg(long, value_parser = at_least_one, default_value_t = mpc::budget::TEST.0)]
         rows: usize,
         #[command(flatten)]
         net: Net,
@@ -46,9 +47,9 @@ pub enum Bench {
         #[arg(long, default_value = "rs")]
         planner: String,
         /// Candidate sequences per plan (the budget).
-        #[arg(long, value_parser = at_least_one, default_value_t = 2500)]
+        #[arg(long, value_parser = at_least_one, default_value_t = mpc::budget::TEST.0)]
         candidates: usize,
-        #[arg(long, value_parser = at_least_one, default_value_t = 15)]
+        #[arg(long, value_parser = at_least_one, default_value_t = mpc::budget::TEST.1)]
         horizon: usize,
         /// mlp (hidden layers from --hidden) or lstm (--lstm-hidden × --lstm-layers).
         #[arg(long, default_value = "mlp")]

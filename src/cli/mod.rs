@@ -3,8 +3,12 @@
 
 pub mod bench;
 pub mod config;
+pub mod eval;
 pub mod imitate;
 pub mod progress;
+pub mod rollout;
+pub mod tasks;
+pub mod train;
 
 use adapt::config::RuleKind;
 use envs::EnvKind;
