@@ -1,6 +1,6 @@
 //! `limber.Env`: one MuJoCo environment as the Gymnasium wrapper steps it; pickled by its task and episode.
 
-use super::*;
+use crate::common::*;
 
 /// MuJoCo's offscreen renderer of one env, bound to the thread that made it.
 #[pyclass(unsendable, module = "limber._limber")]
@@ -50,7 +50,7 @@ impl PyEnv {
     #[pyo3(signature = (env = None, task = None))]
     fn new(env: Option<&str>, task: Option<&str>) -> PyResult<Self> {
         let kind: Option<EnvKind> = env.map(|e| parse("env", e)).transpose()?;
-        let t = match (task.map(super::task).transpose()?, kind) {
+        let t = match (task.map(crate::common::task).transpose()?, kind) {
             (Some(t), Some(k)) if k != t.env => {
                 let name = task.unwrap_or_default();
                 return Err(LimberError::new_err(format!(

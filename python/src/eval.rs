@@ -1,6 +1,6 @@
 //! `limber.Eval`: `limber eval` taken apart into jobs for `limber.ray`.
 
-use super::*;
+use crate::common::*;
 
 /// The comparison of `limber eval`, taken apart into jobs that can run anywhere (`limber.ray`):
 /// models to train, rollouts to run, the table from the cached rollouts.

@@ -1,7 +1,7 @@
 //! `limber.Learner` (a checkpoint and its rule, rolled out as `limber rollout` does), `limber.load`
 //! and `limber.config`.
 
-use super::*;
+use crate::common::*;
 
 /// A trained model (a checkpoint of `limber train`) with its update rule.
 #[pyclass(module = "limber._limber", name = "Learner", frozen)]
@@ -68,11 +68,11 @@ impl PyLearner {
         let spec = RolloutSpec {
             checkpoint: self.checkpoint.clone(),
             ensemble: vec![],
-            task: task.map(super::task).transpose()?,
+            task: task.map(crate::common::task).transpose()?,
             rules: rule.map(rule_kind).transpose()?.into_iter().collect(),
             seed,
             steps,
-            precision: precision.map(super::precision).transpose()?,
+            precision: precision.map(crate::common::precision).transpose()?,
             planner: planner.map(|p| parse::<PlannerKind>("planner", p)).transpose()?,
             budget: (candidates, horizon),
             adaptation: (None, None),

@@ -1,6 +1,8 @@
 //! `limber.Planner`: a sampling planner over a learned model or the true one.
 
-use super::*;
+use crate::common::*;
+use crate::env::PyEnv;
+use crate::learner::PyLearner;
 
 pub(crate) enum Over {
     /// A learned model, adapted with the learner's rule on the transitions a plan is given.
@@ -61,7 +63,7 @@ impl PyPlanner {
         refine: bool,
         precision: &str,
     ) -> PyResult<Self> {
-        let precision = super::precision(precision)?;
+        let precision = crate::common::precision(precision)?;
         if let Ok(learner) = model.cast::<PyLearner>() {
             let l = learner.get();
             let env = Env::new(l.learner.arch.env).map_err(err)?;

@@ -90,6 +90,20 @@ pub fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
+/// Half-width of the 95% confidence interval of the mean of `v` (Student's t; 0 for one value).
+pub fn t_half_width(v: &[f64]) -> f64 {
+    let n = v.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    // Two-sided 97.5% quantiles of t with n − 1 degrees of freedom.
+    const T: [f64; 10] = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228];
+    let t = T.get(n - 2).copied().unwrap_or(1.96 + 2.4 / (n - 1) as f64);
+    t * (var / n as f64).sqrt()
+}
+
 /// Each run's score: the mean over its episodes.
 pub fn run_means(runs: &[Vec<f64>]) -> Vec<f64> {
     runs.iter().map(|r| mean(r)).collect()

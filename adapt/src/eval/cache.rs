@@ -3,11 +3,13 @@
 //! [`RolloutKey`] — exactly what determines the rollout — so a renamed Rust type or a changed
 //! `Debug` format invalidates nothing, while any value that changes the rollout does.
 
-use super::{EvalError, Method};
+use super::spec::{model_config, EvalError, EvalTask, Method};
 use crate::closed_loop::LoopConfig;
-use crate::config::{Config, RuleConfig};
+use crate::config::{Config, Document, Overrides, RuleConfig, RuleKind};
 use crate::machine::Machine;
+use dynamics::infer::Precision;
 use envs::Schedule;
+use mpc::PlannerKind;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -37,6 +39,65 @@ impl RolloutKey {
         let json = serde_json::to_string(self).expect("a rollout key serializes");
         format!("xxh3:{:016x}", xxhash_rust::xxh3::xxh3_64(json.as_bytes()))
     }
+}
+
+/// What determines a rollout of `method` on `task` with the models of `doc` (none: only for a
+/// method that trains nothing): the model's training config, the rule it adapts with at test
+/// time, the loop.
+pub(super) fn rollout_key(
+    doc: Option<(&Document, &Overrides)>,
+    method: Method,
+    task: &EvalTask,
+    run: LoopConfig,
+) -> Result<RolloutKey, EvalError> {
+    let model = match doc {
+        Some((doc, overrides)) => model_config(doc, overrides, method, task)?,
+        None if !method.trains() => None,
+        None => {
+            return Err(EvalError::Spec(format!(
+                "a rollout of {} needs a config",
+                method.name()
+            )))
+        }
+    };
+    let rule = model.as_ref().map(|m| {
+        let mut rule = m.test_rule(&m.rule);
+        if method == Method::MbDe {
+            rule.kind = RuleKind::De;
+        }
+        rule
+    });
+    let run = match method {
+        // MPC on the true model has no window to adapt on, no model error to measure, and
+        // simulates in f64 whatever the learned models' arithmetic.
+        Method::TrueModel => LoopConfig {
+            window: 0,
+            error_horizon: 0,
+            precision: Precision::F32,
+            ..run
+        },
+        // Random actions depend on the task, the length and the seed alone.
+        Method::Random => LoopConfig {
+            candidates: 0,
+            horizon: 0,
+            window: 0,
+            error_horizon: 0,
+            precision: Precision::F32,
+            planner: PlannerKind::ALL[0],
+            refine: false,
+            filter: None,
+            ..run
+        },
+        _ => run,
+    };
+    Ok(RolloutKey {
+        method,
+        schedule: task.task.schedule.clone(),
+        mjcf: task.task.mjcf.clone(),
+        model: model.map(|m| m.without_test_adaptation()),
+        rule,
+        run,
+    })
 }
 
 /// What one (task, method, seed) rollout gave.

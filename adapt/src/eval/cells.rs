@@ -2,7 +2,8 @@
 //! interval and normalized scores, and across tasks each method's IQM and its probability of
 //! improving on MB (Agarwal et al. 2021; the `stats` crate).
 
-use super::{ci95, EvalError, Method, Plan};
+use super::plan::Plan;
+use super::spec::{EvalError, Method};
 use crate::closed_loop::median;
 use crate::machine::Machine;
 use envs::suite::Group;
@@ -110,7 +111,7 @@ impl Plan<'_> {
                     .collect();
                 let (interval, half) = match train_runs {
                     1 => {
-                        let (mean, half) = (stats::mean(&returns), ci95(&returns));
+                        let (mean, half) = (stats::mean(&returns), stats::t_half_width(&returns));
                         let i = Interval {
                             estimate: mean,
                             low: mean - half,

@@ -5,8 +5,9 @@
 //! the values it names and checked: a file this cannot read back exactly is left as it is and
 //! named.
 
+use super::cache::{self, rollout_key, Outcome};
 use super::plan::rollout_file;
-use super::{cache, rollout_key, EvalError, EvalTask, Method, Outcome};
+use super::spec::{EvalError, EvalTask, Method};
 use crate::closed_loop::LoopConfig;
 use crate::config::{Document, Overrides};
 use dynamics::infer::Precision;

@@ -1,7 +1,8 @@
 //! The comparison taken apart into jobs: the models to train (one per env, rule and training
 //! seed, and an oracle per task) and the rollouts to run, each with its cache file and key.
 
-use super::{cache, model_config, rollout_key, EvalError, EvalSpec, Method, Outcome, RolloutKey};
+use super::cache::{self, rollout_key, Outcome, RolloutKey};
+use super::spec::{model_config, EvalError, EvalSpec, Method};
 use crate::closed_loop::{random_path, run, Controller, LoopConfig};
 use crate::config::{Config, ConfigError, Overrides};
 use crate::learner::Learner;

@@ -2,30 +2,8 @@
 //! normalized scores with the aggregate across tasks, the model errors before and after
 //! adaptation.
 
-use super::{Aggregate, Cell, Method};
-
-/// A task id as tables show it: "(a)" for a thesis task's letter, a user's task by its name.
-pub fn label(id: &str) -> String {
-    if id.chars().count() == 1 {
-        format!("({id})")
-    } else {
-        id.to_string()
-    }
-}
-
-/// Half-width of the 95% confidence interval of the mean of `v` (Student's t; 0 for one value).
-pub fn ci95(v: &[f64]) -> f64 {
-    let n = v.len();
-    if n < 2 {
-        return 0.0;
-    }
-    let mean = v.iter().sum::<f64>() / n as f64;
-    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    // Two-sided 97.5% quantiles of t with n − 1 degrees of freedom.
-    const T: [f64; 10] = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228];
-    let t = T.get(n - 2).copied().unwrap_or(1.96 + 2.4 / (n - 1) as f64);
-    t * (var / n as f64).sqrt()
-}
+use super::cells::{Aggregate, Cell};
+use super::spec::{label, Method};
 
 /// Median K-step errors before → after adaptation, one row per task, for the methods that adapt.
 pub fn error_markdown(cells: &[Cell], methods: &[Method]) -> String {

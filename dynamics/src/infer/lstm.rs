@@ -1,7 +1,7 @@
 //! The tape-free LSTM: frozen weights stepped over batches of rows, in f32 or bf16 on AMX tiles,
 //! each row keeping its own state.
 
-use super::{layer, pack_rows, Layer, NoAmx, PackedLayer, DEFAULT_CHUNK_ROWS};
+use super::layer::{layer, pack_rows, Layer, NoAmx, PackedLayer, DEFAULT_CHUNK_ROWS};
 use crate::kernels::{amx, bias_act, gemm};
 use crate::nn::{Lstm, Params};
 use crate::Float;

@@ -8,12 +8,10 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
-use crate::Float;
-
 /// `c = a' · b'` (or `c += a' · b'` with `accumulate`) on row-major buffers, where
 /// `a' = aᵀ` if `ta`, else `a` (likewise `b'`). `a'` is `m × k`, `b'` is `k × n`, `c` is `m × n`.
 #[allow(clippy::too_many_arguments)]
-pub fn gemm<T: Float>(
+pub fn gemm<T: Gemm + num_traits::Float>(
     c: &mut [T],
     a: &[T],
     b: &[T],
@@ -40,7 +38,13 @@ pub fn gemm<T: Float>(
 /// `a' · b'` (as in [`gemm`]) into a new buffer, which is written once and never zeroed first:
 /// for the big GEMMs of a convolution, zero-filling the output cost about a third as much as
 /// the multiplication.
-pub fn gemm_new<T: Float>(a: &[T], b: &[T], (m, k, n): (usize, usize, usize), ta: bool, tb: bool) -> Vec<T> {
+pub fn gemm_new<T: Gemm + num_traits::Float>(
+    a: &[T],
+    b: &[T],
+    (m, k, n): (usize, usize, usize),
+    ta: bool,
+    tb: bool,
+) -> Vec<T> {
     if m == 0 || n == 0 || k == 0 {
         return vec![T::zero(); m * n];
     }
@@ -119,7 +123,7 @@ impl_gemm!(f64);
 
 /// Adds the bias row to every row of `y` (`rows × bias.len()`) and applies ReLU if asked:
 /// the fused epilogue of a linear layer on the inference path.
-pub fn bias_act<T: Float>(y: &mut [T], bias: &[T], relu: bool) {
+pub fn bias_act<T: Gemm + num_traits::Float>(y: &mut [T], bias: &[T], relu: bool) {
     let n = bias.len();
     for row in y.chunks_exact_mut(n) {
         if relu {
