@@ -1,4 +1,4 @@
-//! MAML sinusoid regression, the seeds' first experiment (protocol: README, "MAML sinusoid").
+//! MAML sinusoid regression, the seeds' first experiment (protocol: docs/guides/autodiff.md).
 //!
 //!     cargo run --release --example maml_sine -- [--iterations N] [--method maml|fomaml|reptile] [--json]
 //!

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's "Does adapting help?" table: MB and GBAC trained with the quick preset, then MB,
+# The "Does adapting help?" table of docs/guides/training-and-rollouts.md: MB and GBAC trained with the quick preset, then MB,
 # MB+DE and GBAC on the cheetah's disabled-joint test tasks (a), (b), (c) with seeds 0-4.
 # Prints one line per rollout: method task seed {"return", "pre_error_median", "post_error_median"}.
 set -euo pipefail

@@ -2,7 +2,7 @@
 # Mean return of a checkpoint on its training distribution, over validation seeds that no test
 # uses (100-104 by default; SEEDS="…" for others), with the median over seeds of each rollout's
 # median K-step error before and after adaptation: what the standard preset was tuned on
-# (README, "Learned control").
+# (docs/notes/learned-control-at-standard.md).
 #   scripts/validate.sh CHECKPOINT TASK_FILE [extra `limber rollout` flags…]
 set -euo pipefail
 ck=$1; task=$2; shift 2

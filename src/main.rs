@@ -1,7 +1,7 @@
 //! `limber`: the command line. Parses, calls the library crates, prints.
 
 /// mimalloc keeps freed tensor buffers for reuse instead of returning them to the OS and
-/// page-faulting them back in (measured: README, "Speed").
+/// page-faulting them back in (measured: docs/guides/speed.md).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

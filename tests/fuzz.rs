@@ -3,7 +3,7 @@
 //! (MuJoCo's parser behind ours) and the MCAP log `limber errors` reads. None may panic, hang or
 //! abort; every bad input is an `Err`. For checkpoints the property is stronger: a mutated file
 //! either fails to load or loads exactly the tensors and metadata that were saved (the checksums).
-//! Cases per target: `FUZZ_CASES` (default 256; the README's reliability table says how many ran).
+//! Cases per target: `FUZZ_CASES` (default 256; docs/guides/reliability.md says how many ran).
 
 use proptest::prelude::*;
 use std::path::PathBuf;

@@ -66,7 +66,7 @@ fn reward(_s: &[f32], a: &[f32], n: &[f32], out: &mut [f32]) {
 /// Allocations in 10 plans after 2 warm-up plans, the fewest over 3 rounds.
 ///
 /// What allocated in the rounds of 40 runs beside two busy processes, traced with
-/// `LIMBER_ALLOC_TRACE=1` (README, "Reliability"): libtest's main thread recording the running
+/// `LIMBER_ALLOC_TRACE=1` (docs/guides/reliability.md): libtest's main thread recording the running
 /// test (52 allocations), and on a rayon worker that took no part in the warm-up, three one-time
 /// initializations: its job FIFO when the thread starts late (rayon's `main_loop`, 27), its
 /// crossbeam-epoch registration on its first steal (27), faer's GEMM page buffer on its first

@@ -57,7 +57,7 @@ pub struct RenderOptions {
     pub width: usize,
     pub height: usize,
     pub camera: Camera,
-    /// Shadows cost about ten times the frame on Mesa's software rasterizer (README, "Videos");
+    /// Shadows cost about ten times the frame on Mesa's software rasterizer (docs/guides/training-and-rollouts.md, "Videos");
     /// reflections are always off for the same reason.
     pub shadows: bool,
 }

@@ -212,7 +212,7 @@ pub fn test_task(id: char) -> Option<TestTask> {
     test_tasks().into_iter().find(|t| t.id == id)
 }
 
-/// The suite as a Markdown table (what `limber tasks` prints and the README shows).
+/// The suite as a Markdown table (what `limber tasks` prints and docs/guides/envs.md shows).
 pub fn markdown() -> String {
     let mut s =
         String::from("| task | env | perturbation | schedule | vs training | group |\n|---|---|---|---|---|---|\n");

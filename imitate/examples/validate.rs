@@ -1,4 +1,4 @@
-//! The tuning harness behind the README's validation numbers: one method trained on the first
+//! The tuning harness behind the validation numbers of docs/guides/imitation.md: one method trained on the first
 //! TASKS training tasks (seed 1, the quick preset's training set) and scored on a validation set
 //! of 40 held-out tasks × 10 trials (seed 2, never the reported test seed 1001).
 //!

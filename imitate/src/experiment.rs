@@ -158,7 +158,7 @@ impl ImitateConfig {
         let d = &self.data;
         let (tasks, demos, seed) = match split {
             Split::Train => (d.train_tasks, d.demos_per_task, d.seed),
-            // Far from the seeds next to `seed`, which settings were tuned on (README).
+            // Far from the seeds next to `seed`, which settings were tuned on (docs/guides/imitation.md).
             Split::Test => (d.test_tasks, d.test_demos, d.seed + 1000),
         };
         Recipe {

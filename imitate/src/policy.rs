@@ -42,7 +42,7 @@ impl Method {
 }
 
 /// Network sizes and MIL's inner loop. Defaults: the quick preset's (thesis B.2.1 sizes; the inner
-/// step as tuned here, README; the reference code's values: thesis appendix B.2).
+/// step as tuned here, docs/guides/imitation.md; the reference code's values: thesis appendix B.2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PolicyConfig {

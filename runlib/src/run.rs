@@ -15,7 +15,7 @@ use envs::{Env, EnvKind, Perturbation, Schedule, Task};
 use mpc::PlannerKind;
 use std::path::{Path, PathBuf};
 
-/// The GBAC checkpoint `limber demo` runs, produced by `limber train --preset standard` (README).
+/// The GBAC checkpoint `limber demo` runs, produced by `limber train --preset standard` (docs/notes/learned-control-at-standard.md).
 const DEMO_CHECKPOINT: &[u8] = include_bytes!("../assets/demo/cheetah_gbac.safetensors");
 
 pub(crate) fn write(path: &Path, text: &str) -> Result<()> {
@@ -532,8 +532,8 @@ pub fn errors(run: &Path) -> Result<(f64, f64, Vec<PathBuf>)> {
     Ok((median(|r| r.pre)?, median(|r| r.post)?, files))
 }
 
-/// The demo's planner budget (candidates × horizon). Chosen on the validation seeds (README,
-/// "Learned control", row 21): the shipped model returns as much there as at the thesis' test
+/// The demo's planner budget (candidates × horizon). Chosen on the validation seeds
+/// (docs/notes/learned-control-at-standard.md, row 21): the shipped model returns as much there as at the thesis' test
 /// budget 2500 × 15, at a 25th of its cost, so the demo runs in seconds without AMX too.
 pub const DEMO_BUDGET: (usize, usize) = (150, 10);
 

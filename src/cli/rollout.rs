@@ -23,7 +23,7 @@ pub struct RolloutArgs {
     /// A test task letter (a–m); default: the checkpoint's env unperturbed.
     #[arg(long, conflicts_with = "task_file")]
     task: Option<char>,
-    /// A task of your own in TOML (env, optional MJCF, perturbation schedule; README).
+    /// A task of your own in TOML (env, optional MJCF, perturbation schedule; docs/guides/tasks.md).
     #[arg(long)]
     task_file: Option<PathBuf>,
     /// Override the checkpoint's update rule (mb, de, gbac).
@@ -184,7 +184,7 @@ pub fn errors(args: ErrorsArgs) -> Result<()> {
 #[derive(Args)]
 pub struct VideoArgs {
     /// Also render OUT/rollout.mp4 (H.264, real time, with an overlay) and log the frames on
-    /// /camera; needs EGL (README, "Videos").
+    /// /camera; needs EGL (docs/guides/training-and-rollouts.md, "Videos").
     #[arg(long)]
     video: bool,
     /// Video frame size, WIDTHxHEIGHT (even numbers).

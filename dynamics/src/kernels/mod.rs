@@ -1,6 +1,6 @@
 //! The one place that multiplies matrices: every GEMM in Limber goes through [`gemm`].
 //!
-//! faer was chosen by measurement on the 2-core target (README, "Choosing the GEMM"): it matched
+//! faer was chosen by measurement on the 2-core target (docs/guides/speed.md): it matched
 //! or beat `matrixmultiply` and `gemm` at every MLP shape single-threaded, and it is the only one
 //! of the three that allocates nothing per call. Callers parallelize over row chunks themselves,
 //! so the kernel always runs sequentially (no nested thread pools).
