@@ -1,5 +1,6 @@
-//! The documentation's links hold: every relative link and image in the repository's Markdown
-//! resolves to a file, and every `#anchor` to a heading (`scripts/check_links.py`).
+//! The documentation holds: every relative link and image in the repository's Markdown resolves
+//! to a file, and every `#anchor` to a heading (`scripts/check_links.py`); the command-line
+//! reference is the command line's own.
 
 use std::path::Path;
 use std::process::Command;
@@ -45,4 +46,28 @@ fn the_link_check_names_a_missing_file_and_a_missing_anchor() {
         "{problems}"
     );
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn the_command_line_reference_is_the_command_lines_own() {
+    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
+        .arg("cli-reference")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let generated = String::from_utf8(out.stdout).unwrap();
+    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/reference/cli.md")).unwrap();
+    assert!(
+        generated == committed,
+        "docs/reference/cli.md is not what the command line says; regenerate it: limber cli-reference > docs/reference/cli.md"
+    );
+    // Every subcommand and flag is in it.
+    for needle in [
+        "## `limber eval`",
+        "--train-seeds",
+        "--trained-only",
+        "## `limber imitate train`",
+    ] {
+        assert!(committed.contains(needle), "{needle}");
+    }
 }
