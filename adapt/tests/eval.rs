@@ -229,7 +229,7 @@ fn training_seeds_are_models_of_their_own_rolled_out_on_the_same_env_seeds() {
     assert_eq!(cell(Method::Random).score.unwrap().estimate, 0.0);
     assert!((truth.score.unwrap().estimate - 1.0).abs() < 1e-12);
     let agg = adapt::eval::aggregate(&cells).expect("both anchors ran");
-    assert_eq!(agg.tasks, ["k"]);
+    assert_eq!((agg.tasks.clone(), agg.train_runs), (vec!["k".to_string()], 2));
     assert!(agg.iqm.contains_key("mb") && agg.iqm.contains_key("mb-de") && !agg.iqm.contains_key("random"));
     let p = agg.p_improvement["mb-de"];
     assert!(

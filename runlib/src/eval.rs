@@ -158,9 +158,12 @@ fn command(spec: &adapt::eval::EvalSpec, seed: u64) -> String {
     )
 }
 
-/// Whether an interval of P(X > MB) says X is better, worse, or cannot tell.
-fn verdict(p: &adapt::eval::Probability) -> &'static str {
-    if p.low > 0.5 {
+/// Whether an interval of P(X > MB) over `runs` training runs says X is better, worse, or cannot
+/// tell.
+fn verdict(p: &adapt::eval::Probability, runs: usize) -> &'static str {
+    if runs < 2 {
+        "cannot tell (one training run per method: no interval; --train-seeds N gives one)"
+    } else if p.low > 0.5 {
         "better than MB"
     } else if p.high < 0.5 {
         "worse than MB"
@@ -205,7 +208,7 @@ fn page(
                     p.p,
                     p.low,
                     p.high,
-                    verdict(p)
+                    verdict(p, agg.train_runs)
                 );
             }
             md += "\nPer task (the same, from that task's training runs alone):\n\n";
@@ -217,7 +220,7 @@ fn page(
                         p.p,
                         p.low,
                         p.high,
-                        verdict(p)
+                        verdict(p, agg.train_runs)
                     );
                 }
             }

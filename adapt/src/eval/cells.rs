@@ -189,6 +189,9 @@ pub struct Probability {
 pub struct Aggregate {
     /// The tasks aggregated over (those with both anchors).
     pub tasks: Vec<String>,
+    /// The fewest training runs of any learned cell aggregated: with one, the intervals over
+    /// runs below have nothing to resample and say nothing.
+    pub train_runs: usize,
     /// Per method, the interquartile mean of all (task, training run) scores, with a stratified
     /// bootstrap interval (runs resampled within each task).
     pub iqm: BTreeMap<String, Interval>,
@@ -247,8 +250,14 @@ pub fn aggregate(cells: &[Cell]) -> Option<Aggregate> {
             }
         }
     }
+    let train_runs = rows
+        .iter()
+        .flat_map(|(_, row, _)| row.iter().filter(|c| c.method.trains()).map(|c| c.train_runs))
+        .min()
+        .unwrap_or(1);
     Some(Aggregate {
         tasks: rows.iter().map(|(t, _, _)| t.to_string()).collect(),
+        train_runs,
         iqm,
         p_improvement,
         p_improvement_per_task,

@@ -122,7 +122,11 @@ pub fn score_markdown(cells: &[Cell], methods: &[Method], aggregate: Option<&Agg
     }
     s += "| **IQM** |";
     for m in &shown {
-        s += &interval(&agg.iqm[m.name()]);
+        s += &match agg.train_runs {
+            // One run per cell: nothing to resample, so no interval.
+            1 => format!(" {:.2} (one run) |", agg.iqm[m.name()].estimate),
+            _ => interval(&agg.iqm[m.name()]),
+        };
     }
     s + "\n"
 }
