@@ -2,7 +2,7 @@
 """Every relative link and image in the repository's Markdown resolves: the file (or folder)
 exists, and an `#anchor` names a heading of the page it points to (GitHub's anchors). Prints each
 broken link as `FILE:LINE: TARGET: why` and exits 1 if there is any; `cargo test` runs it
-(tests/docs.rs). Links to the web are not fetched.
+(tests/repository.rs). Links to the web are not fetched.
 """
 
 import os

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The source layout's two bars (docs/design.md): no Rust source file outside tests over 600
 lines, and no import circle between source files except the ones allowed below. Prints each
-violation and exits 1 if there is any; `cargo test` runs it (tests/layout.rs).
+violation and exits 1 if there is any; `cargo test` runs it (tests/repository.rs).
 
 An import is a `crate::…` or `super::…` path (grouped `{a, b}` imports expanded) or a path into a
 child module the file declares, followed through `pub use` re-exports to the file that defines

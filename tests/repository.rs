@@ -1,0 +1,110 @@
+//! The repository's own checks, each a script in `scripts/` that a person can run too: the source
+//! layout (no source file outside tests over 600 lines, no import circle between source files but
+//! the two the design allows: `source_layout.py`), the documentation's links (every relative link,
+//! image and `#anchor` in the Markdown resolves: `check_links.py`), and the command-line
+//! reference (the command line's own).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Runs `scripts/NAME` on `root`: whether it passed, and what it printed.
+fn script(name: &str, root: &Path) -> (bool, String) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts").join(name);
+    let out = Command::new("python3")
+        .arg(path)
+        .arg(root)
+        .output()
+        .expect("run python3");
+    (out.status.success(), String::from_utf8(out.stdout).unwrap())
+}
+
+#[test]
+fn the_sources_keep_their_layout() {
+    let (ok, problems) = script("source_layout.py", Path::new(env!("CARGO_MANIFEST_DIR")));
+    assert!(ok, "{problems}");
+}
+
+#[test]
+fn the_layout_check_finds_a_circle_and_a_long_file() {
+    let root: PathBuf = std::env::temp_dir().join(format!("limber-layout-{}", std::process::id()));
+    let src = root.join("adapt/src");
+    std::fs::create_dir_all(src.join("eval")).unwrap();
+    std::fs::write(src.join("lib.rs"), "mod a;\nmod b;\nmod eval;\n").unwrap();
+    std::fs::write(src.join("a.rs"), "use crate::b::B;\npub struct A;\n").unwrap();
+    std::fs::write(src.join("b.rs"), "use crate::a::A;\npub struct B;\n").unwrap();
+    // A parent and a child that import each other, through a grouped import (a re-export alone
+    // is an alias, not an import).
+    std::fs::write(
+        src.join("eval/mod.rs"),
+        "mod plan;\npub use plan::Plan;\npub struct Spec;\npub fn plan() -> plan::Plan {\n    plan::Plan\n}\n",
+    )
+    .unwrap();
+    std::fs::write(src.join("eval/plan.rs"), "use super::{Spec};\npub struct Plan;\n").unwrap();
+    std::fs::write(src.join("long.rs"), "\n".repeat(601)).unwrap();
+    let (ok, problems) = script("source_layout.py", &root);
+    assert!(!ok);
+    assert!(problems.contains("an import circle between a, b"), "{problems}");
+    assert!(
+        problems.contains("an import circle between eval, eval::plan"),
+        "{problems}"
+    );
+    assert!(problems.contains("long.rs: 601 lines"), "{problems}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn every_link_in_the_docs_resolves() {
+    let (ok, problems) = script("check_links.py", Path::new(env!("CARGO_MANIFEST_DIR")));
+    assert!(ok, "{problems}");
+}
+
+#[test]
+fn the_link_check_names_a_missing_file_and_a_missing_anchor() {
+    let root = std::env::temp_dir().join(format!("limber-links-{}", std::process::id()));
+    std::fs::create_dir_all(root.join("guides")).unwrap();
+    std::fs::write(
+        root.join("README.md"),
+        "# Top\n\n[fine](guides/b.md#the-part) [gone](guides/c.md)\n\n```sh\n[not a link](nowhere.md)\n```\n[bad anchor](guides/b.md#nope) [web](https://example.org/x)\n",
+    )
+    .unwrap();
+    std::fs::write(
+        root.join("guides/b.md"),
+        "# B\n\n## The part\n\n[back](../README.md#top)\n",
+    )
+    .unwrap();
+    let (ok, problems) = script("check_links.py", &root);
+    assert!(!ok);
+    assert_eq!(
+        problems.lines().collect::<Vec<_>>(),
+        [
+            "README.md:3: guides/c.md: no such file",
+            "README.md:8: guides/b.md#nope: no heading with that anchor"
+        ],
+        "{problems}"
+    );
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn the_command_line_reference_is_the_command_lines_own() {
+    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
+        .arg("cli-reference")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let generated = String::from_utf8(out.stdout).unwrap();
+    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/reference/cli.md")).unwrap();
+    assert!(
+        generated == committed,
+        "docs/reference/cli.md is not what the command line says; regenerate it: limber cli-reference > docs/reference/cli.md"
+    );
+    // Every subcommand and flag is in it.
+    for needle in [
+        "## `limber eval`",
+        "--train-seeds",
+        "--trained-only",
+        "## `limber imitate train`",
+    ] {
+        assert!(committed.contains(needle), "{needle}");
+    }
+}
