@@ -256,42 +256,24 @@ pub fn write_eval_charts(
         &a, &iqm_rows, &p_rows
     ));
     let (png, svg) = files("profile");
-    png_and_svg!(png, svg, (720, 440), |a| profile(&a, cells, methods, agg));
+    png_and_svg!(png, svg, (720, 440), |a| profile(&a, methods, agg));
     Ok(written)
 }
 
 /// The performance profile: per method, the fraction of (task, training run) normalized scores
-/// above τ, against τ; each line labelled at its right end.
-fn profile<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    cells: &[Cell],
-    methods: &[Method],
-    agg: &Aggregate,
-) -> Result<()> {
+/// above τ, against τ; each line's method named beside the plot.
+fn profile<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, methods: &[Method], agg: &Aggregate) -> Result<()> {
     area.fill(&WHITE).map_err(err)?;
-    let scores = |m: Method| -> Vec<Vec<f64>> {
-        agg.tasks
-            .iter()
-            .filter_map(|t| {
-                let row: Vec<&Cell> = cells.iter().filter(|c| &c.task == t).collect();
-                let anchor = |a: Method| row.iter().find(|c| c.method == a).map(|c| c.mean);
-                let (zero, one) = (anchor(Method::Random)?, anchor(Method::TrueModel)?);
-                let c = row.iter().find(|c| c.method == m)?;
-                Some(
-                    stats::run_means(&c.runs())
-                        .iter()
-                        .map(|r| (r - zero) / (one - zero))
-                        .collect(),
-                )
-            })
-            .collect()
-    };
     let shown: Vec<Method> = methods
         .iter()
         .copied()
         .filter(|m| agg.iqm.contains_key(m.name()))
         .collect();
-    let top = shown.iter().flat_map(|&m| scores(m).concat()).fold(1.0, f64::max) * 1.05;
+    let top = shown
+        .iter()
+        .flat_map(|&m| agg.run_scores[m.name()].concat())
+        .fold(1.0, f64::max)
+        * 1.05;
     let taus: Vec<f64> = (0..=200).map(|i| top * i as f64 / 200.0).collect();
     let (plot, side) = area.split_horizontally(600);
     let mut chart = ChartBuilder::on(&plot)
@@ -309,7 +291,7 @@ fn profile<DB: DrawingBackend>(
         .draw()
         .map_err(err)?;
     for (i, &m) in shown.iter().enumerate() {
-        let fraction = stats::performance_profile(&scores(m), &taus);
+        let fraction = stats::performance_profile(&agg.run_scores[m.name()], &taus);
         chart
             .draw_series(LineSeries::new(
                 taus.iter().copied().zip(fraction),

@@ -200,6 +200,9 @@ pub struct Aggregate {
     pub p_improvement: BTreeMap<String, Probability>,
     /// The same per task (task id → method → P), for claims about one task.
     pub p_improvement_per_task: BTreeMap<String, BTreeMap<String, Probability>>,
+    /// What all of it is computed from: per method, per task (in `tasks`' order) each training
+    /// run's normalized score.
+    pub run_scores: BTreeMap<String, Vec<Vec<f64>>>,
 }
 
 /// The aggregate of `cells` (as [`Plan::cells`] gives them), if some task has both anchors.
@@ -223,6 +226,7 @@ pub fn aggregate(cells: &[Cell]) -> Option<Aggregate> {
             .collect()
     };
     let mut iqm = BTreeMap::new();
+    let mut run_scores = BTreeMap::new();
     let mut p_improvement = BTreeMap::new();
     let mut p_improvement_per_task: BTreeMap<String, BTreeMap<String, Probability>> = BTreeMap::new();
     let probability = |i: Interval| Probability {
@@ -237,6 +241,7 @@ pub fn aggregate(cells: &[Cell]) -> Option<Aggregate> {
             m.name().to_string(),
             stats::stratified_iqm(&s, bootstrap(&format!("iqm/{}", m.name()))),
         );
+        run_scores.insert(m.name().to_string(), s.clone());
         if let (Some(mb), true) = (&mb, matches!(m, Method::MbDe | Method::Gbac | Method::Rbac)) {
             let i = stats::p_improvement_interval(&s, mb, bootstrap(&format!("p/{}", m.name())));
             p_improvement.insert(m.name().to_string(), probability(i));
@@ -261,5 +266,6 @@ pub fn aggregate(cells: &[Cell]) -> Option<Aggregate> {
         iqm,
         p_improvement,
         p_improvement_per_task,
+        run_scores,
     })
 }
