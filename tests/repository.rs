@@ -1,8 +1,8 @@
 //! The repository's own checks, each a script in `scripts/` that a person can run too: the source
 //! layout (no source file outside tests over 600 lines, no import circle between source files but
 //! the two the design allows: `source_layout.py`), the documentation's links (every relative link,
-//! image and `#anchor` in the Markdown resolves: `check_links.py`), and the command-line
-//! reference (the command line's own).
+//! image and `#anchor` in the Markdown resolves: `check_links.py`), and the generated references
+//! (the command line's and the config's, as the binary prints them).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -106,5 +106,28 @@ fn the_command_line_reference_is_the_command_lines_own() {
         "## `limber imitate train`",
     ] {
         assert!(committed.contains(needle), "{needle}");
+    }
+}
+
+#[test]
+fn the_config_reference_is_what_the_config_types_say() {
+    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
+        .args(["config", "reference"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let generated = String::from_utf8(out.stdout).unwrap();
+    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/reference/config.md")).unwrap();
+    assert!(
+        generated == committed,
+        "docs/reference/config.md is not what the config says; regenerate it: limber config reference > docs/reference/config.md"
+    );
+    for key in [
+        "`rule.loss_steps`",
+        "`train.recent_weight`",
+        "`mpc.filter.jerk`",
+        "`eval.inner_steps`",
+    ] {
+        assert!(committed.contains(key), "{key}");
     }
 }

@@ -11,6 +11,9 @@ pub enum ConfigCommand {
     /// Print the resolved config (TOML), each value followed by its source: the preset or file,
     /// per_env.ENV, per_rule.RULE, flag, or default.
     Show(ShowArgs),
+    /// Every config key in Markdown: its type, its meaning, each preset's value, the merge order
+    /// (docs/reference/config.md).
+    Reference,
 }
 
 #[derive(Args)]
@@ -40,7 +43,13 @@ pub struct ShowArgs {
 }
 
 pub fn run(command: ConfigCommand) -> Result<()> {
-    let ConfigCommand::Show(args) = command;
+    let args = match command {
+        ConfigCommand::Show(args) => args,
+        ConfigCommand::Reference => {
+            print!("{}", adapt::config::reference()?);
+            return Ok(());
+        }
+    };
     let env = match (args.task, &args.task_file) {
         (Some(id), _) => Some(
             Task::builtin(id)

@@ -4,8 +4,10 @@
 //! override the top-level keys for that env or rule, then typed overrides. An unknown key is an
 //! error naming it and where it is.
 
+mod keys;
 mod resolve;
 
+pub use keys::reference;
 pub use resolve::{annotated, Document, Origins, Overrides, PAPER, QUICK, STANDARD};
 
 use dynamics::infer::Precision;
