@@ -1,8 +1,8 @@
 //! Results over independent runs, as Agarwal et al. (NeurIPS 2021, the `rliable` library) report
 //! them: the training run is the independent unit and its evaluation episodes are repeated
 //! measures of it. Scores come as `runs[i][j]` (run i, episode j) per task; a run's score is the
-//! mean of its episodes. Every interval is a 95% percentile bootstrap, seeded, so the same data
-//! give the same interval.
+//! mean of its episodes. The intervals over runs are 95% percentile bootstraps, seeded, so the
+//! same data give the same interval; `t_half_width` is Student's t over one run's episodes.
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
