@@ -44,6 +44,13 @@ enum Command {
     /// The command-line reference in Markdown, from these definitions (docs/reference/cli.md).
     #[command(hide = true)]
     CliReference,
+    /// Parse `limber ARGS…` as the command line would, running nothing: a documented command
+    /// still parses (scripts/check_commands.py).
+    #[command(hide = true)]
+    CheckArgs {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
 }
 
 fn main() -> Result<()> {
@@ -59,6 +66,10 @@ fn main() -> Result<()> {
         Command::Tasks(a) => cli::tasks::run(a),
         Command::CliReference => {
             print!("{}", clap_markdown::help_markdown::<Cli>());
+            Ok(())
+        }
+        Command::CheckArgs { args } => {
+            Cli::try_parse_from(std::iter::once("limber".to_string()).chain(args))?;
             Ok(())
         }
     }

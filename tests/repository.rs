@@ -1,8 +1,9 @@
 //! The repository's own checks, each a script in `scripts/` that a person can run too: the source
 //! layout (no source file outside tests over 600 lines, no import circle between source files but
 //! the two the design allows: `source_layout.py`), the documentation's links (every relative link,
-//! image and `#anchor` in the Markdown resolves: `check_links.py`), and the generated references
-//! (the command line's and the config's, as the binary prints them).
+//! image and `#anchor` in the Markdown resolves: `check_links.py`), the documented commands
+//! (every `limber …` line of an sh block still parses: `check_commands.py`), and the generated
+//! references (the command line's and the config's, as the binary prints them).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -130,4 +131,43 @@ fn the_config_reference_is_what_the_config_types_say() {
     ] {
         assert!(committed.contains(key), "{key}");
     }
+}
+
+/// Runs `scripts/check_commands.py` with this build's binary on `root`.
+fn check_commands(root: &Path) -> (bool, String) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/check_commands.py");
+    let out = Command::new("python3")
+        .arg(path)
+        .arg(env!("CARGO_BIN_EXE_limber"))
+        .arg(root)
+        .output()
+        .expect("run python3");
+    (out.status.success(), String::from_utf8(out.stdout).unwrap())
+}
+
+#[test]
+fn every_documented_command_still_parses() {
+    let (ok, problems) = check_commands(Path::new(env!("CARGO_MANIFEST_DIR")));
+    assert!(ok, "{problems}");
+}
+
+#[test]
+fn the_command_check_names_a_flag_the_command_line_does_not_have() {
+    let root = std::env::temp_dir().join(format!("limber-commands-{}", std::process::id()));
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(
+        root.join("README.md"),
+        "```sh\nlimber eval --tasks a --seeds 2   # fine\nRAYON_NUM_THREADS=1 limber train --preset quick \\\n  --no-such-flag\nlimber tasks | head\n```\n\nlimber eval --not-in-a-block\n",
+    )
+    .unwrap();
+    let (ok, problems) = check_commands(&root);
+    assert!(!ok);
+    let lines: Vec<&str> = problems.lines().collect();
+    assert_eq!(lines.len(), 1, "{problems}");
+    assert!(
+        lines[0].starts_with("README.md:3: limber train --preset quick --no-such-flag")
+            && lines[0].contains("--no-such-flag"),
+        "{problems}"
+    );
+    std::fs::remove_dir_all(&root).unwrap();
 }
