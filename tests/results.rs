@@ -72,11 +72,12 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The cells of `t`'s table, from the committed rollouts alone.
-fn rebuilt(t: &Committed) -> Vec<Cell> {
-    let spec = eval_spec(&EvalArgs {
+/// `t`'s spec as `limber eval` builds it from the repository's root (where tests run), so that
+/// the page names the same command.
+fn spec(t: &Committed) -> adapt::eval::EvalSpec {
+    eval_spec(&EvalArgs {
         preset: "standard".into(),
-        config: Some(root().join("configs/experiments").join(format!("{}.toml", t.config))),
+        config: Some(PathBuf::from("configs/experiments").join(format!("{}.toml", t.config))),
         planner: None,
         tasks: Some(t.tasks.into()),
         task_files: vec![],
@@ -85,9 +86,14 @@ fn rebuilt(t: &Committed) -> Vec<Cell> {
         train_seeds: 1,
         trained_only: false,
         seed: None,
-        out: root().join(t.out),
+        out: PathBuf::from(t.out),
     })
-    .unwrap();
+    .unwrap()
+}
+
+/// The cells of `t`'s table, from the committed rollouts alone.
+fn rebuilt(t: &Committed) -> Vec<Cell> {
+    let spec = spec(t);
     let plan = spec.plan().unwrap();
     let missing: Vec<&Path> = plan.missing().iter().map(|j| j.file.as_path()).collect();
     assert!(missing.is_empty(), "{}: not found under their keys: {missing:?}", t.out);
@@ -111,6 +117,15 @@ fn the_committed_eval_tables_rebuild_from_their_rollouts() {
                     assert_eq!(&new[key], value, "{}/{}: {key} of {}", t.out, t.table, old["task"]);
                 }
             }
+            // Its page comes back byte for byte.
+            let aggregate = adapt::eval::aggregate(&cells);
+            let page = runlib::eval::page(&spec(t), &cells, aggregate.as_ref()).unwrap();
+            let committed = std::fs::read_to_string(root().join(t.out).join("eval.md")).unwrap();
+            assert!(
+                page == committed,
+                "{}/eval.md differs from the page its rollouts give:\n{page}",
+                t.out
+            );
         } else {
             let methods = cells.iter().map(|c| c.method).fold(vec![], |mut v, m| {
                 if !v.contains(&m) {
