@@ -201,7 +201,7 @@ pub fn page(
         md += "\n## Normalized scores\n\nRandom actions = 0, MPC on the true model at the same planner budget = 1, per task; [low, high] the same interval mapped. The last row is each method's interquartile mean (IQM) over all (task, training run) scores, with a stratified bootstrap interval (runs resampled within each task).\n\n";
         md += &adapt::eval::score_markdown(cells, &spec.methods, Some(agg));
         if !agg.p_improvement.is_empty() {
-            md += "\nProbability of improvement over MB, P(X > MB): the chance that a training run of X scores above one of MB on a task, averaged over the tasks above, with a stratified bootstrap interval. X is better when the interval lies above ½, worse when below.\n\n";
+            md += "\nProbability of improvement over MB, P(X > MB): the chance that a training run of X scores above one of MB on a task, averaged over the tasks above, with a stratified bootstrap interval. X is better when the interval lies above ½, worse when below. With few runs these intervals are optimistic: when every pair of runs agrees the interval collapses to a point (1.00 [1.00, 1.00] from 3 runs against 3), which says the runs trained are ordered consistently, not that the next one will be; an exact rank test of 3 runs against 3 cannot reach p < 0.05 on one task.\n\n";
             for (m, p) in &agg.p_improvement {
                 md += &format!(
                     "- P({m} > mb) = {:.2} [{:.2}, {:.2}]: {}\n",
