@@ -86,51 +86,50 @@ fn the_link_check_names_a_missing_file_and_a_missing_anchor() {
     std::fs::remove_dir_all(&root).unwrap();
 }
 
-#[test]
-fn the_command_line_reference_is_the_command_lines_own() {
-    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
-        .arg("cli-reference")
-        .output()
-        .unwrap();
+/// Asserts that the committed page `page` is what `limber ARGS` prints, and holds `needles`.
+fn generated_page(args: &[&str], page: &str, needles: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_limber")).args(args).output().unwrap();
     assert!(out.status.success());
     let generated = String::from_utf8(out.stdout).unwrap();
-    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/reference/cli.md")).unwrap();
+    let committed = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(page)).unwrap();
     assert!(
         generated == committed,
-        "docs/reference/cli.md is not what the command line says; regenerate it: limber cli-reference > docs/reference/cli.md"
+        "{page} is not what `limber {}` prints; regenerate it: limber {} > {page}",
+        args.join(" "),
+        args.join(" ")
     );
-    // Every subcommand and flag is in it.
-    for needle in [
-        "## `limber eval`",
-        "--train-seeds",
-        "--trained-only",
-        "## `limber imitate train`",
-    ] {
-        assert!(committed.contains(needle), "{needle}");
+    for needle in needles {
+        assert!(committed.contains(needle), "{page}: {needle}");
     }
 }
 
 #[test]
-fn the_config_reference_is_what_the_config_types_say() {
-    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
-        .args(["config", "reference"])
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let generated = String::from_utf8(out.stdout).unwrap();
-    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/reference/config.md")).unwrap();
-    assert!(
-        generated == committed,
-        "docs/reference/config.md is not what the config says; regenerate it: limber config reference > docs/reference/config.md"
+fn the_command_line_reference_is_the_command_lines_own() {
+    // Every subcommand and flag is in it.
+    generated_page(
+        &["cli-reference"],
+        "docs/reference/cli.md",
+        &[
+            "## `limber eval`",
+            "--train-seeds",
+            "--trained-only",
+            "## `limber imitate train`",
+        ],
     );
-    for key in [
-        "`rule.loss_steps`",
-        "`train.recent_weight`",
-        "`mpc.filter.jerk`",
-        "`eval.inner_steps`",
-    ] {
-        assert!(committed.contains(key), "{key}");
-    }
+}
+
+#[test]
+fn the_config_reference_is_what_the_config_types_say() {
+    generated_page(
+        &["config", "reference"],
+        "docs/reference/config.md",
+        &[
+            "`rule.loss_steps`",
+            "`train.recent_weight`",
+            "`mpc.filter.jerk`",
+            "`eval.inner_steps`",
+        ],
+    );
 }
 
 /// Runs `scripts/check_commands.py` with this build's binary on `root`.
