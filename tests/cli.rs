@@ -381,6 +381,38 @@ fn eval_status_says_what_a_study_holds_and_trained_only_what_it_waits_for() {
         out.contains("rollouts random: 1 of 1 cached") && out.contains("rollouts mb: 0 of 2"),
         "{out}"
     );
+    // Without it the eval trains both models; the page and the JSON are over training runs.
+    let (ok, _, err) = eval("--json");
+    assert!(ok, "{err}");
+    let page = std::fs::read_to_string(dir.join("eval.md")).unwrap();
+    assert!(
+        page.contains("--train-seeds 2") && page.contains("two-level bootstrap"),
+        "{page}"
+    );
+    let runs = page.split("## Each training run").nth(1).expect("a table of the runs");
+    assert!(
+        runs.contains("| (k) | mb | 0 |") && runs.contains("| (k) | mb | 1 |"),
+        "{page}"
+    );
+    assert!(
+        page.contains("model `arm-mb-s1`: trained from iteration 0 on"),
+        "{page}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    let mb = json["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["method"] == "mb")
+        .unwrap();
+    assert_eq!(
+        (mb["train_runs"].as_u64(), mb["train_seeds"].clone()),
+        (Some(2), serde_json::json!([0, 1]))
+    );
+    assert!(mb.get("ci95").is_none() && mb["low"].as_f64() <= mb["high"].as_f64());
+    // Without the true model there is no upper anchor, so no normalized score and no aggregate.
+    assert!(json["aggregate"].is_null() && mb.get("score").is_none(), "{json}");
 }
 
 #[test]
