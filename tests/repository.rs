@@ -8,15 +8,21 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// Runs `scripts/NAME` on `root`: whether it passed, and what it printed.
-fn script(name: &str, root: &Path) -> (bool, String) {
+/// Runs `scripts/NAME ARGS… root`: whether it passed, and what it printed.
+fn script_with(name: &str, args: &[&str], root: &Path) -> (bool, String) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts").join(name);
     let out = Command::new("python3")
         .arg(path)
+        .args(args)
         .arg(root)
         .output()
         .expect("run python3");
     (out.status.success(), String::from_utf8(out.stdout).unwrap())
+}
+
+/// Runs `scripts/NAME` on `root`.
+fn script(name: &str, root: &Path) -> (bool, String) {
+    script_with(name, &[], root)
 }
 
 #[test]
@@ -134,14 +140,7 @@ fn the_config_reference_is_what_the_config_types_say() {
 
 /// Runs `scripts/check_commands.py` with this build's binary on `root`.
 fn check_commands(root: &Path) -> (bool, String) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/check_commands.py");
-    let out = Command::new("python3")
-        .arg(path)
-        .arg(env!("CARGO_BIN_EXE_limber"))
-        .arg(root)
-        .output()
-        .expect("run python3");
-    (out.status.success(), String::from_utf8(out.stdout).unwrap())
+    script_with("check_commands.py", &[env!("CARGO_BIN_EXE_limber")], root)
 }
 
 #[test]
