@@ -73,11 +73,11 @@ fn bootstrap(name: &str) -> Bootstrap {
 }
 
 impl Plan<'_> {
-    /// Where the table's rollouts ran: each machine (none: not recorded, a migrated file) and
+    /// Where the cached rollouts ran: each machine (none: not recorded, a migrated file) and
     /// how many rollouts ran there.
     pub fn ran_on(&self) -> Result<Vec<(Option<Machine>, usize)>, EvalError> {
         let mut counts: Vec<(Option<Machine>, usize)> = vec![];
-        for o in self.outcomes()? {
+        for o in self.cached_outcomes()? {
             match counts.iter_mut().find(|(m, _)| *m == o.ran_on) {
                 Some((_, n)) => *n += 1,
                 None => counts.push((o.ran_on, 1)),

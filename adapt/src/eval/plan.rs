@@ -325,6 +325,19 @@ impl Plan<'_> {
         ))
     }
 
+    /// The outcomes of the rollouts the eval folder holds, skipping those not run yet.
+    pub(super) fn cached_outcomes(&self) -> Result<Vec<Outcome>, EvalError> {
+        let dir = &self.spec.dir;
+        let mut outcomes = vec![];
+        for (job, cached) in &self.rollouts {
+            match cached {
+                Some(o) => outcomes.push(o.clone()),
+                None => outcomes.extend(cache::cached(&dir.join(&job.file), &job.hash)?),
+            }
+        }
+        Ok(outcomes)
+    }
+
     /// Every rollout's outcome, from the eval folder (an error names the first one missing).
     pub(super) fn outcomes(&self) -> Result<Vec<Outcome>, EvalError> {
         let dir = &self.spec.dir;
