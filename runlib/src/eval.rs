@@ -133,7 +133,7 @@ pub fn eval_files_locked(spec: &adapt::eval::EvalSpec, bars: &dyn Bars) -> Resul
 }
 
 /// The command that gives this table.
-fn command(spec: &adapt::eval::EvalSpec, seed: u64) -> String {
+pub fn command(spec: &adapt::eval::EvalSpec, seed: u64) -> String {
     let letters: String = spec
         .tasks
         .iter()
@@ -249,6 +249,15 @@ pub fn page(
         );
     }
     md += "\n## Where it ran\n\n";
+    md += &where_it_ran(spec)?;
+    Ok(md)
+}
+
+/// One line per trained model's training invocation and per machine the rollouts ran on, and the
+/// configured precision: what the page's numbers depend on beyond the config.
+pub fn where_it_ran(spec: &adapt::eval::EvalSpec) -> Result<String> {
+    let base = spec.document.resolve(&spec.overrides)?;
+    let mut md = String::new();
     let plan = spec.plan()?;
     for name in plan.model_names() {
         // One line per invocation of the training (a resumed one has several).

@@ -106,7 +106,7 @@ pub fn eval(exp: &Experiment, json: bool, bars: &dyn Bars) -> Result<()> {
 }
 
 /// Success (%) per method and shots (rows) and dataset size (columns).
-fn markdown(rows: &[Row]) -> String {
+pub fn markdown(rows: &[Row]) -> String {
     let mut sizes: Vec<usize> = rows.iter().filter(|r| r.shots > 0).map(|r| r.dataset_size).collect();
     sizes.sort_unstable();
     sizes.dedup();
