@@ -41,6 +41,9 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// The thesis test tasks (a)–(m): env, perturbation, schedule, relation to training.
     Tasks(cli::tasks::TasksArgs),
+    /// The results pages (docs/results/) and the README's headline, rebuilt from the committed
+    /// data; trains and runs nothing.
+    Report(cli::report::ReportArgs),
     /// The command-line reference in Markdown, from these definitions (docs/reference/cli.md).
     #[command(hide = true)]
     CliReference,
@@ -64,6 +67,7 @@ fn main() -> Result<()> {
         Command::Demo(a) => cli::rollout::demo(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Tasks(a) => cli::tasks::run(a),
+        Command::Report(a) => cli::report::run(a),
         Command::CliReference => {
             print!("{}", clap_markdown::help_markdown::<Cli>());
             Ok(())

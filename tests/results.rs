@@ -1,142 +1,109 @@
-//! The committed eval tables come back from their committed experiment configs and rollouts:
-//! every rollout is found under its key (nothing would be trained or run), and the table equals
-//! the committed one, on any CPU.
+//! The committed results come back from the committed data: every eval table from its experiment's
+//! config and rollouts (every rollout found under its key; nothing would be trained or run), and
+//! the results pages of `limber report`, on any CPU.
 
-use adapt::eval::{markdown, Cell};
 use runlib::eval::{eval_spec, EvalArgs};
+use runlib::report::{registry, Committed, Experiment};
 use std::path::{Path, PathBuf};
-
-/// One committed table: its experiment config, the `limber eval` flags, the folder, and the file
-/// the table was committed as.
-struct Committed {
-    config: &'static str,
-    tasks: &'static str,
-    methods: &'static str,
-    out: &'static str,
-    table: &'static str,
-}
-
-const TABLES: [Committed; 7] = [
-    Committed {
-        config: "eval-standard-2026-12-16",
-        tasks: "abcdefghijklm",
-        methods: "mb,mb-de,gbac,mb-oracle,true-model",
-        out: "docs/eval-standard",
-        table: "eval.json",
-    },
-    Committed {
-        config: "ablation-kstep-gbac-ks4",
-        tasks: "a",
-        methods: "gbac",
-        out: "docs/ablation-kstep/eval",
-        table: "table-a.md",
-    },
-    Committed {
-        config: "ablation-kstep-gbac-ks4",
-        tasks: "bc",
-        methods: "gbac",
-        out: "docs/ablation-kstep/eval",
-        table: "table-bc.md",
-    },
-    Committed {
-        config: "ablation-rbac-ks4",
-        tasks: "abc",
-        methods: "rbac",
-        out: "docs/ablation-rbac/eval-abc",
-        table: "eval.json",
-    },
-    Committed {
-        config: "eval-standard-pier-ks4",
-        tasks: "g",
-        methods: "gbac,mb",
-        out: "docs/eval-standard/pier-ks4",
-        table: "eval.json",
-    },
-    Committed {
-        config: "eval-standard-mb-rw4",
-        tasks: "abc",
-        methods: "mb",
-        out: "docs/eval-standard/mb-rw4",
-        table: "eval-mb.md",
-    },
-    Committed {
-        config: "eval-standard-mb-rw4",
-        tasks: "abc",
-        methods: "mb-de",
-        out: "docs/eval-standard/mb-rw4",
-        table: "eval-mb-de.md",
-    },
-];
+use std::process::Command;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// `t`'s spec as `limber eval` builds it from the repository's root (where tests run), so that
-/// the page names the same command.
-fn spec(t: &Committed) -> adapt::eval::EvalSpec {
-    eval_spec(&EvalArgs {
-        preset: "standard".into(),
-        config: Some(PathBuf::from("configs/experiments").join(format!("{}.toml", t.config))),
-        planner: None,
-        tasks: Some(t.tasks.into()),
-        task_files: vec![],
-        methods: t.methods.split(',').map(String::from).collect(),
-        seeds: 5,
-        train_seeds: 1,
-        trained_only: false,
-        seed: None,
-        out: PathBuf::from(t.out),
-    })
-    .unwrap()
-}
-
-/// The cells of `t`'s table, from the committed rollouts alone.
-fn rebuilt(t: &Committed) -> Vec<Cell> {
-    let spec = spec(t);
-    let plan = spec.plan().unwrap();
-    let missing: Vec<&Path> = plan.missing().iter().map(|j| j.file.as_path()).collect();
-    assert!(missing.is_empty(), "{}: not found under their keys: {missing:?}", t.out);
-    plan.cells().unwrap()
-}
-
 #[test]
 fn the_committed_eval_tables_rebuild_from_their_rollouts() {
-    for t in &TABLES {
-        let cells = rebuilt(t);
-        let committed = std::fs::read_to_string(root().join(t.out).join(t.table)).unwrap();
-        if t.table.ends_with(".json") {
+    // Tests run from the repository's root, where `limber eval` names its paths from.
+    let registry = registry().unwrap();
+    let tables: Vec<(&Experiment, &Committed)> = registry
+        .evals
+        .iter()
+        .flat_map(|e| e.committed.iter().map(move |c| (e, c)))
+        .collect();
+    assert!(tables.len() >= 7, "the registry names the committed tables");
+    for (e, t) in &tables {
+        let spec = e.spec(Some(t)).unwrap();
+        let cells = e.cells(&spec).unwrap();
+        let committed = std::fs::read_to_string(root().join(&e.out).join(&t.file)).unwrap();
+        if t.file.ends_with(".json") {
             // Every value the committed table holds comes back (tables written before a field
             // existed lack it).
             let committed: serde_json::Value = serde_json::from_str(&committed).unwrap();
             let committed = committed.get("cells").unwrap_or(&committed).as_array().unwrap();
             let rebuilt = serde_json::to_value(&cells).unwrap();
-            assert_eq!(rebuilt.as_array().unwrap().len(), committed.len(), "{}", t.out);
+            assert_eq!(rebuilt.as_array().unwrap().len(), committed.len(), "{}", e.name);
             for (new, old) in rebuilt.as_array().unwrap().iter().zip(committed) {
                 for (key, value) in old.as_object().unwrap() {
-                    assert_eq!(&new[key], value, "{}/{}: {key} of {}", t.out, t.table, old["task"]);
+                    assert_eq!(&new[key], value, "{}/{}: {key} of {}", e.name, t.file, old["task"]);
                 }
             }
             // Its page comes back byte for byte.
             let aggregate = adapt::eval::aggregate(&cells);
-            let page = runlib::eval::page(&spec(t), &cells, aggregate.as_ref()).unwrap();
-            let committed = std::fs::read_to_string(root().join(t.out).join("eval.md")).unwrap();
+            let page = runlib::eval::page(&spec, &cells, aggregate.as_ref()).unwrap();
+            let committed = std::fs::read_to_string(root().join(&e.out).join("eval.md")).unwrap();
             assert!(
                 page == committed,
                 "{}/eval.md differs from the page its rollouts give:\n{page}",
-                t.out
+                e.out.display()
             );
         } else {
-            let methods = cells.iter().map(|c| c.method).fold(vec![], |mut v, m| {
-                if !v.contains(&m) {
-                    v.push(m);
-                }
-                v
-            });
-            let table = markdown(&cells, &methods);
-            assert!(committed.contains(&table), "{}/{}: rebuilt\n{table}", t.out, t.table);
+            let table = adapt::eval::markdown(&cells, &spec.methods);
+            assert!(committed.contains(&table), "{}/{}: rebuilt\n{table}", e.name, t.file);
         }
     }
+}
+
+fn limber(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_limber"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap()
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn the_results_pages_come_back_byte_for_byte_from_the_committed_data() {
+    // As a user would: into an empty folder (docs/results deleted), then the committed pages and
+    // the README's block checked in place.
+    let dir = std::env::temp_dir().join(format!("limber-report-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = limber(&["report", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let committed = files(&root().join("docs/results"));
+    let names: Vec<&str> = committed.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        files(&dir),
+        committed,
+        "docs/results/ ({names:?}) differs from `limber report`'s"
+    );
+    let out = limber(&["report", "--check"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    // A page edited by hand is named.
+    let page = dir.join("speed.md");
+    std::fs::write(&page, "# edited\n").unwrap();
+    let out = limber(&["report", "--check", "--out", dir.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("speed.md") && !err.contains("ablations.md"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

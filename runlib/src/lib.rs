@@ -8,6 +8,7 @@ pub mod eval_charts;
 pub mod imitation;
 pub mod plots;
 pub mod progress;
+pub mod report;
 pub mod run;
 pub mod runlog;
 pub mod video;

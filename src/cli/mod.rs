@@ -6,6 +6,7 @@ pub mod config;
 pub mod eval;
 pub mod imitate;
 pub mod progress;
+pub mod report;
 pub mod rollout;
 pub mod tasks;
 pub mod train;
