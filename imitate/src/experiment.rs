@@ -180,6 +180,10 @@ pub struct Row {
     pub dataset_size: usize,
     pub success: f64,
     pub trials: usize,
+    /// Where the row was computed ([`Experiment::ran_on`]; absent in rows from before it was
+    /// recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ran_on: Option<serde_json::Value>,
 }
 
 /// What the experiment reports as it goes.
@@ -212,6 +216,9 @@ pub enum Progress<'a> {
 pub struct Experiment {
     pub config: ImitateConfig,
     pub dir: PathBuf,
+    /// The machine and build, recorded in every row computed (the caller knows them: the binary
+    /// records its commit).
+    pub ran_on: Option<serde_json::Value>,
 }
 
 impl Experiment {
@@ -349,6 +356,7 @@ impl Experiment {
                 dataset_size: 0,
                 success: random as f64 / trials as f64,
                 trials,
+                ran_on: self.ran_on.clone(),
             })
         })?;
         for &size in &c.eval.sizes {
@@ -380,6 +388,7 @@ impl Experiment {
                             dataset_size: size * c.data.demos_per_task,
                             success: hits as f64 / trials as f64,
                             trials,
+                            ran_on: self.ran_on.clone(),
                         })
                     })?;
                 }
@@ -411,6 +420,7 @@ pub fn open(config: ImitateConfig, dir: &Path) -> Result<Experiment, ExperimentE
     Ok(Experiment {
         config,
         dir: dir.to_path_buf(),
+        ran_on: None,
     })
 }
 

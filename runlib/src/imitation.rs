@@ -22,7 +22,9 @@ pub fn open(preset: &str, file: Option<&Path>, methods: Option<Vec<Method>>, out
     if let Some(m) = methods {
         config.eval.methods = m;
     }
-    Ok(experiment::open(config, out)?)
+    let mut exp = experiment::open(config, out)?;
+    exp.ran_on = Some(serde_json::json!(adapt::machine::Machine::this()));
+    Ok(exp)
 }
 
 /// A progress reporter: one bar per phase on `bars`.
@@ -143,7 +145,34 @@ pub fn markdown(rows: &[Row]) -> String {
             r.trials
         );
     }
+    let ran = ran_on(rows);
+    if !ran.is_empty() {
+        out += &format!("\nRan on: {ran}.\n");
+    }
     out
+}
+
+/// Where `rows` were computed, e.g. "AMD EPYC (avx2) at commit 1234abc (3 rows)"; empty when no
+/// row recorded it.
+pub fn ran_on(rows: &[Row]) -> String {
+    let mut seen: Vec<(String, usize)> = vec![];
+    for r in rows {
+        let Some(m) = &r.ran_on else { continue };
+        let text = format!(
+            "{} at commit {}",
+            m["cpu"].as_str().unwrap_or("?"),
+            m["limber"].as_str().unwrap_or("?")
+        );
+        match seen.iter_mut().find(|(t, _)| *t == text) {
+            Some((_, n)) => *n += 1,
+            None => seen.push((text, 1)),
+        }
+    }
+    let parts: Vec<String> = seen
+        .iter()
+        .map(|(t, n)| format!("{t} ({n} row{})", if *n == 1 { "" } else { "s" }))
+        .collect();
+    parts.join("; ")
 }
 
 const COLORS: [RGBColor; 5] = [
