@@ -316,13 +316,17 @@ struct Imitation {
     run: Vec<ImitationRun>,
 }
 
+/// One experiment file's run: its numbers come from its folder's `rows/` once `limber imitate
+/// eval` has run there, and until then from the log of the harness run that measured it first.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ImitationRun {
     setting: String,
     method: String,
-    log: PathBuf,
-    command: String,
+    config: PathBuf,
+    out: PathBuf,
+    log: Option<PathBuf>,
+    harness: Option<String>,
 }
 
 /// The last "K-shot S/T" of a log, as (S, T).
@@ -335,37 +339,116 @@ fn shots(log: &str, k: usize) -> Option<(usize, usize)> {
     })
 }
 
+/// A run's (successes, trials) one-shot and 5-shot, the file they were read from, where they ran.
+struct Measured {
+    shots: [(usize, usize); 2],
+    source: PathBuf,
+    ran: String,
+}
+
+impl ImitationRun {
+    fn results(&self, data: &Path) -> Result<Measured> {
+        let config = imitate::experiment::ImitateConfig::from_toml(
+            &std::fs::read_to_string(&self.config)
+                .with_context(|| format!("{}: cannot read {}", data.display(), self.config.display()))?,
+            &self.config.display().to_string(),
+        )?;
+        let (method, size) = match (&config.eval.methods[..], &config.eval.sizes[..]) {
+            ([m], [s]) => (*m, *s),
+            _ => bail!(
+                "{}: {}: one method and one size per experiment file on this page",
+                data.display(),
+                self.config.display()
+            ),
+        };
+        let row = |k: usize| -> Option<PathBuf> {
+            Some(self.out.join("rows").join(format!("{method}-{size}-{k}.json"))).filter(|p| p.exists())
+        };
+        if let (Some(one), Some(five)) = (row(1), row(5)) {
+            let read = |p: &Path| -> Result<imitate::experiment::Row> {
+                serde_json::from_str(&std::fs::read_to_string(p)?)
+                    .with_context(|| format!("{}: {}", data.display(), p.display()))
+            };
+            let rows = [read(&one)?, read(&five)?];
+            let count = |r: &imitate::experiment::Row| ((r.success * r.trials as f64).round() as usize, r.trials);
+            let ran = match crate::imitation::ran_on(&rows) {
+                r if r.is_empty() => "not recorded".to_string(),
+                r => r,
+            };
+            return Ok(Measured {
+                shots: [count(&rows[0]), count(&rows[1])],
+                source: self.out.join("eval.md"),
+                ran,
+            });
+        }
+        let log = self.log.as_ref().ok_or_else(|| {
+            anyhow!(
+                "{}: {} has no rows yet and the run names no log (run its `limber imitate eval`)",
+                data.display(),
+                self.out.display()
+            )
+        })?;
+        let text = std::fs::read_to_string(log)
+            .with_context(|| format!("{}: cannot read the log {}", data.display(), log.display()))?;
+        let get = |k| {
+            shots(&text, k).ok_or_else(|| anyhow!("{}: {}: no \"{k}-shot S/T\" line", data.display(), log.display()))
+        };
+        Ok(Measured {
+            shots: [get(1)?, get(5)?],
+            source: log.clone(),
+            ran: "not recorded".into(),
+        })
+    }
+}
+
 fn imitation() -> Result<String> {
     let path = Path::new(DATA).join("imitation.toml");
     let data: Imitation = read_toml(&path)?;
     let mut md = format!(
-        "# Meta-imitation\n\n{GENERATED} The data: [`{}`](../data/imitation.toml). The guide: [meta-imitation](../guides/imitation.md); the vision notebook: [imitation-vision](../notes/imitation-vision.md).\n\n## Longer runs, from their logs\n\nSuccess on the held-out test tasks (150 tasks × 10 trials), read from each run's committed log.\n\n| setting | method | one-shot | 5-shot | log |\n|---|---|---|---|---|\n",
+        "# Meta-imitation\n\n{GENERATED} The data: [`{}`](../data/imitation.toml). The guide: [meta-imitation](../guides/imitation.md); the vision notebook: [imitation-vision](../notes/imitation-vision.md).\n\n## Longer runs\n\nSuccess on the held-out test tasks (150 tasks × 10 trials). Each row is an experiment file that `limber imitate eval --config FILE --out FOLDER` runs (training cached and resumed in the folder); the numbers are read from the folder's rows when it has run, else from the log of the `imitate/examples/validate.rs` run that measured the same settings first (the source column says which).\n\n| setting | method | one-shot | 5-shot | experiment | source | ran on |\n|---|---|---|---|---|---|---|\n",
         path.display()
     );
     for r in &data.run {
-        let log = std::fs::read_to_string(&r.log)
-            .with_context(|| format!("{}: cannot read the log {}", path.display(), r.log.display()))?;
-        let cell = |k| match shots(&log, k) {
-            Some((s, t)) => Ok(format!("{:.1}% ({s} of {t})", 100.0 * s as f64 / t as f64)),
-            None => Err(anyhow!(
-                "{}: {}: no \"{k}-shot S/T\" line",
-                path.display(),
-                r.log.display()
-            )),
+        let Measured {
+            shots: [one, five],
+            source,
+            ran,
+        } = r.results(&path)?;
+        let cell = |(s, t): (usize, usize)| format!("{:.1}% ({s} of {t})", 100.0 * s as f64 / t as f64);
+        let (kind, name) = match r.log.as_ref() == Some(&source) {
+            true => (
+                "harness log",
+                source.file_name().unwrap_or_default().to_string_lossy().into_owned(),
+            ),
+            false => ("its run", r.out.display().to_string()),
         };
         md += &format!(
-            "| {} | {} | {} | {} | [{}](../../{}) |\n",
+            "| {} | {} | {} | {} | [{}](../../{}) | {kind}: [{name}](../../{}) | {ran} |\n",
             r.setting,
             r.method,
-            cell(1)?,
-            cell(5)?,
-            r.log.file_name().unwrap_or_default().to_string_lossy(),
-            r.log.display()
+            cell(one),
+            cell(five),
+            r.config.file_name().unwrap_or_default().to_string_lossy(),
+            r.config.display(),
+            source.display()
         );
     }
-    md += "\nThe commands that made them (`imitate/examples/validate.rs`, configured by environment variables):\n\n```sh\n";
+    md += "\nThe commands:\n\n```sh\n";
     for r in &data.run {
-        md += &format!("{}\n", r.command);
+        md += &format!(
+            "limber imitate eval --config {} --out {}\n",
+            r.config.display(),
+            r.out.display()
+        );
+    }
+    md += "```\n";
+    let harness: Vec<&String> = data.run.iter().filter_map(|r| r.harness.as_ref()).collect();
+    if !harness.is_empty() {
+        md += "\nThe harness runs whose logs stand in until then (its environment variables are the experiment files' settings):\n\n```sh\n";
+        for h in harness {
+            md += &format!("{h}\n");
+        }
+        md += "```\n";
     }
     #[derive(Deserialize)]
     struct Rows {
@@ -377,7 +460,7 @@ fn imitation() -> Result<String> {
     )
     .with_context(|| format!("{}: {}", path.display(), data.quick.display()))?;
     md += &format!(
-        "```\n\n## The `quick` preset\n\nEvery method × dataset size × shots at the `quick` preset, from the committed output of\n\n```sh\n{}\n```\n\n{}",
+        "\n## The `quick` preset\n\nEvery method × dataset size × shots at the `quick` preset, from the committed output of\n\n```sh\n{}\n```\n\n{}",
         data.quick_command,
         crate::imitation::markdown(&rows.rows)
     );
