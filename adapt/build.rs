@@ -11,8 +11,19 @@ fn main() {
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
     let commit = git(&["rev-parse", "--short=7", "HEAD"]).unwrap_or_else(|| "unknown".into());
-    // Uncommitted changes to tracked files make the build not that commit's.
-    let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    // Uncommitted changes to tracked files make the build not that commit's; the documentation
+    // (docs/, Markdown) is never compiled in, and a results page regenerated while a study runs
+    // must not mark its binary as changed.
+    let dirty = git(&[
+        "status",
+        "--porcelain",
+        "--untracked-files=no",
+        "--",
+        ".",
+        ":!docs",
+        ":!*.md",
+    ])
+    .is_some_and(|s| !s.is_empty());
     println!(
         "cargo:rustc-env=LIMBER_COMMIT={commit}{}",
         if dirty { "+changes" } else { "" }
