@@ -13,15 +13,16 @@ fn main() {
     let commit = git(&["rev-parse", "--short=7", "HEAD"]).unwrap_or_else(|| "unknown".into());
     // Uncommitted changes to tracked files make the build not that commit's; the documentation
     // (docs/, Markdown) is never compiled in, and a results page regenerated while a study runs
-    // must not mark its binary as changed.
+    // must not mark its binary as changed. (Pathspecs from the top: a build script runs in its
+    // crate's folder.)
     let dirty = git(&[
         "status",
         "--porcelain",
         "--untracked-files=no",
         "--",
-        ".",
-        ":!docs",
-        ":!*.md",
+        ":(top)",
+        ":(top,exclude)docs",
+        ":(top,exclude,glob)**/*.md",
     ])
     .is_some_and(|s| !s.is_empty());
     println!(
