@@ -365,6 +365,16 @@ impl ImitationRun {
             Some(self.out.join("rows").join(format!("{method}-{size}-{k}.json"))).filter(|p| p.exists())
         };
         if let (Some(one), Some(five)) = (row(1), row(5)) {
+            // The rows are the file's only if the folder ran the file's config.
+            let ran_config = std::fs::read_to_string(self.out.join("config.toml")).unwrap_or_default();
+            if ran_config != toml::to_string(&config)? {
+                bail!(
+                    "{}: {} ran another config than {} (run it again into a new folder)",
+                    data.display(),
+                    self.out.display(),
+                    self.config.display()
+                );
+            }
             let read = |p: &Path| -> Result<imitate::experiment::Row> {
                 serde_json::from_str(&std::fs::read_to_string(p)?)
                     .with_context(|| format!("{}: {}", data.display(), p.display()))
