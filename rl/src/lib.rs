@@ -1,0 +1,41 @@
+//! Model-free learning on the same autodiff core as the dynamics models (issue 49): Gaussian MLP
+//! policies ([`policy`]), batches of episodes with GAE advantages over a linear feature baseline
+//! ([`batch`]), and the vanilla policy gradient and TRPO ([`trpo`]), whose Fisher-vector products
+//! are exact Hessian-vector products of the mean KL (no finite differences, unlike the thesis'
+//! reference code). The environments are anything that implements [`Env`]; [`nav`] is MAML's 2D
+//! navigation. Knows nothing of `adapt` or `imitate`.
+
+pub mod batch;
+pub mod nav;
+pub mod policy;
+pub mod trpo;
+
+#[cfg(test)]
+mod tests;
+
+/// An episodic environment with continuous actions.
+pub trait Env {
+    fn obs_dim(&self) -> usize;
+    fn act_dim(&self) -> usize;
+    /// The episode's length.
+    fn horizon(&self) -> usize;
+    /// Starts an episode; returns the first observation.
+    fn reset(&mut self) -> Vec<f64>;
+    /// Applies `action`; returns the next observation and the reward.
+    fn step(&mut self, action: &[f64]) -> (Vec<f64>, f64);
+}
+
+/// What can go wrong; every message names what and where.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RlError {
+    #[error("batch: {steps} steps is fewer than one episode ({horizon} steps)")]
+    ShortBatch { steps: usize, horizon: usize },
+    #[error("{what}: not finite at step {step} of episode {episode}")]
+    NotFinite {
+        what: &'static str,
+        episode: usize,
+        step: usize,
+    },
+    #[error("policy: {0}")]
+    Policy(String),
+}

@@ -1,0 +1,53 @@
+//! MAML's 2D navigation (thesis ch. 4; Finn et al. 2017, §5.3): a point starts at the origin and
+//! moves by its action, clipped to ±0.1 per coordinate; the reward is the negative squared
+//! distance to a goal in the unit square [−0.5, 0.5]²; H = 100. A task is a goal.
+
+use crate::Env;
+use rand::Rng;
+
+pub const HORIZON: usize = 100;
+pub const MAX_STEP: f64 = 0.1;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Nav {
+    pub goal: [f64; 2],
+    pos: [f64; 2],
+}
+
+impl Nav {
+    pub fn new(goal: [f64; 2]) -> Self {
+        Self { goal, pos: [0.0; 2] }
+    }
+
+    /// A task drawn uniformly from the unit square.
+    pub fn sample(rng: &mut impl Rng) -> Self {
+        Self::new([rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)])
+    }
+}
+
+impl Env for Nav {
+    fn obs_dim(&self) -> usize {
+        2
+    }
+
+    fn act_dim(&self) -> usize {
+        2
+    }
+
+    fn horizon(&self) -> usize {
+        HORIZON
+    }
+
+    fn reset(&mut self) -> Vec<f64> {
+        self.pos = [0.0; 2];
+        self.pos.to_vec()
+    }
+
+    fn step(&mut self, action: &[f64]) -> (Vec<f64>, f64) {
+        for (p, a) in self.pos.iter_mut().zip(action) {
+            *p += a.clamp(-MAX_STEP, MAX_STEP);
+        }
+        let d2 = (self.pos[0] - self.goal[0]).powi(2) + (self.pos[1] - self.goal[1]).powi(2);
+        (self.pos.to_vec(), -d2)
+    }
+}

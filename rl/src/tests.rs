@@ -1,0 +1,148 @@
+use crate::batch::{cholesky_solve, discounted_returns, sample, samples, Episode, LinearBaseline};
+use crate::nav::{Nav, HORIZON};
+use crate::policy::GaussianMlp;
+use crate::trpo::{conjugate_gradient, fisher_vector_product, flatten, trpo_step, unflatten, TrpoConfig};
+use crate::{Env, RlError};
+use dynamics::{grad, Tensor, Var};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+fn obs(rng: &mut StdRng, rows: usize) -> Var<f64> {
+    Var::constant(Tensor::from_vec(
+        (0..rows * 2).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        (rows, 2),
+    ))
+}
+
+#[test]
+fn the_fisher_vector_product_equals_finite_differences_of_the_kl_gradient() {
+    let mut rng = StdRng::seed_from_u64(0);
+    let policy = GaussianMlp::new(2, &[8, 8], 2);
+    let params = policy.init(&mut rng, -0.5);
+    // Away from the small initial last layer, so that every parameter matters.
+    let theta: Vec<f64> = flatten(&params)
+        .iter()
+        .map(|x| x + rng.random_range(-0.3..0.3))
+        .collect();
+    let params = unflatten(&params, &theta);
+    let o = obs(&mut rng, 30);
+    let (m, l) = policy.forward(&params, &o);
+    let (old_m, old_l) = (m.detach(), l.detach());
+    let v: Vec<f64> = theta.iter().map(|_| rng.random_range(-1.0..1.0)).collect();
+    let exact = fisher_vector_product(&policy, &params, &o, &v);
+    let kl_grad = |t: &[f64]| {
+        let p = unflatten(&params, t);
+        flatten(&grad(&policy.kl(&p, &o, &old_m, &old_l), &p, false))
+    };
+    let eps = 1e-5;
+    let plus: Vec<f64> = theta.iter().zip(&v).map(|(t, v)| t + eps * v).collect();
+    let minus: Vec<f64> = theta.iter().zip(&v).map(|(t, v)| t - eps * v).collect();
+    let (gp, gm) = (kl_grad(&plus), kl_grad(&minus));
+    let fd: Vec<f64> = gp.iter().zip(&gm).map(|(a, b)| (a - b) / (2.0 * eps)).collect();
+    let norm = |x: &[f64]| x.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let diff: Vec<f64> = exact.iter().zip(&fd).map(|(a, b)| a - b).collect();
+    assert!(norm(&exact) > 1e-3, "a product that is not trivially zero");
+    assert!(
+        norm(&diff) / norm(&exact) < 1e-6,
+        "relative error {}",
+        norm(&diff) / norm(&exact)
+    );
+    // And it is the Fisher's: vᵀFv ≥ 0, zero KL gradient at the point itself.
+    assert!(exact.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>() > 0.0);
+    assert!(norm(&kl_grad(&theta)) < 1e-12);
+}
+
+#[test]
+fn conjugate_gradient_and_cholesky_solve_a_positive_definite_system() {
+    let mut rng = StdRng::seed_from_u64(1);
+    let n = 6;
+    let b: Vec<f64> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    // A = BᵀB + I.
+    let a: Vec<f64> = (0..n * n)
+        .map(|ij| {
+            (0..n).map(|k| b[k * n + ij / n] * b[k * n + ij % n]).sum::<f64>() + f64::from(u8::from(ij / n == ij % n))
+        })
+        .collect();
+    let rhs: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let times = |x: &[f64]| -> Vec<f64> { (0..n).map(|i| (0..n).map(|j| a[i * n + j] * x[j]).sum()).collect() };
+    for x in [conjugate_gradient(times, &rhs, n), cholesky_solve(&a, &rhs, n).unwrap()] {
+        let r: f64 = times(&x).iter().zip(&rhs).map(|(ax, b)| (ax - b).powi(2)).sum();
+        assert!(r.sqrt() < 1e-8, "residual {r}");
+    }
+    assert_eq!(
+        cholesky_solve(&[1.0, 2.0, 2.0, 1.0], &[1.0, 1.0], 2),
+        None,
+        "indefinite"
+    );
+}
+
+#[test]
+fn returns_advantages_and_the_baseline_on_small_fixtures() {
+    assert_eq!(
+        discounted_returns(&[1.0, 2.0, 4.0], 0.5),
+        vec![1.0 + 1.0 + 1.0, 2.0 + 2.0, 4.0]
+    );
+    // The baseline explains most of a return that falls with time.
+    let episodes: Vec<Episode> = (0..4)
+        .map(|i| Episode {
+            obs: (0..HORIZON).map(|t| vec![t as f64 / 100.0, i as f64]).collect(),
+            actions: vec![vec![0.0, 0.0]; HORIZON],
+            rewards: vec![1.0; HORIZON],
+        })
+        .collect();
+    let b = LinearBaseline::fit(&episodes, 1.0);
+    let worst = (0..HORIZON)
+        .map(|t| (b.predict(&episodes[0].obs[t], t) - (HORIZON - t) as f64).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1.0, "the baseline misses the return by {worst}");
+    // Advantages come out normalized.
+    let s = samples(&episodes, 0.99, 0.97).unwrap();
+    let a = s.advantages.value().data();
+    let mean = a.iter().sum::<f64>() / a.len() as f64;
+    assert!(mean.abs() < 1e-9 && a.len() == 4 * HORIZON);
+}
+
+#[test]
+fn bad_batches_are_refused_naming_what_and_where() {
+    let mut rng = StdRng::seed_from_u64(2);
+    let policy = GaussianMlp::new(2, &[8], 2);
+    let params = policy.init(&mut rng, 0.0);
+    let e = sample(&mut Nav::new([0.1, 0.1]), &policy, &params, 50, &mut rng).unwrap_err();
+    assert_eq!(
+        e,
+        RlError::ShortBatch {
+            steps: 50,
+            horizon: HORIZON
+        }
+    );
+    assert_eq!(e.to_string(), "batch: 50 steps is fewer than one episode (100 steps)");
+    let mut episodes = sample(&mut Nav::new([0.1, 0.1]), &policy, &params, 200, &mut rng).unwrap();
+    episodes[1].rewards[7] = f64::NAN;
+    let e = samples(&episodes, 0.99, 0.97).err().unwrap().to_string();
+    assert_eq!(e, "reward: not finite at step 7 of episode 1");
+}
+
+#[test]
+fn trpo_learns_to_reach_a_goal_within_its_kl_steps() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let mut env = Nav::new([0.3, -0.2]);
+    let policy = GaussianMlp::new(env.obs_dim(), &[32, 32], env.act_dim());
+    let mut params = policy.init(&mut rng, -1.0);
+    let cfg = TrpoConfig {
+        max_kl: 0.05,
+        ..TrpoConfig::default()
+    };
+    let mean_return = |eps: &[Episode]| eps.iter().map(Episode::total_reward).sum::<f64>() / eps.len() as f64;
+    let mut curve = vec![];
+    for _ in 0..15 {
+        let episodes = sample(&mut env, &policy, &params, 2000, &mut rng).unwrap();
+        curve.push(mean_return(&episodes));
+        let s = samples(&episodes, 0.99, 0.97).unwrap();
+        let (next, report) = trpo_step(&policy, &params, &s, &cfg).unwrap();
+        assert!(report.kl <= cfg.max_kl && report.surrogate_gain >= 0.0, "{report:?}");
+        params = next;
+    }
+    let (first, last) = (curve[0], *curve.last().unwrap());
+    // Standing still costs 100 · 0.13 = 13; reaching the goal in 4 steps and staying, about 1.
+    assert!(last > first + 3.0 && last > -6.0, "returns {curve:?}");
+}
