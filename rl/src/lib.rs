@@ -38,4 +38,6 @@ pub enum RlError {
     },
     #[error("policy: {0}")]
     Policy(String),
+    #[error("policy checkpoint {path}: {message}")]
+    Checkpoint { path: String, message: String },
 }

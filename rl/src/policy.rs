@@ -1,12 +1,15 @@
 //! A Gaussian MLP policy: the mean is a tanh MLP of the observation, the standard deviation a
 //! learned vector (state-independent, as in rllab and the thesis' TRPO).
 
+use crate::RlError;
 use dynamics::nn::glorot_uniform;
-use dynamics::{Linear, Tensor, Var};
+use dynamics::{Checkpoint, Linear, Params, Tensor, Var};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GaussianMlp {
     pub obs: usize,
     pub act: usize,
@@ -30,6 +33,13 @@ impl GaussianMlp {
             .chain(std::iter::once(self.act))
             .collect();
         sizes.windows(2).map(|w| (w[0], w[1])).collect()
+    }
+
+    /// Every parameter's shape, in [`GaussianMlp::init`]'s order.
+    pub fn shapes(&self) -> Vec<dynamics::Shape> {
+        let mut shapes: Vec<dynamics::Shape> = self.layers().iter().flat_map(|&(i, o)| [(i, o), (1, o)]).collect();
+        shapes.push((1, self.act));
+        shapes
     }
 
     /// Weights and biases per layer (the last layer's weights scaled by 0.01, so the first
@@ -105,5 +115,58 @@ impl GaussianMlp {
                 m + s.exp() * e
             })
             .collect()
+    }
+
+    /// Saves the policy for `env` (named in the header and checked by [`GaussianMlp::load`]).
+    pub fn save(&self, params: &[Var<f64>], env: &str, path: &Path) -> Result<(), RlError> {
+        let named = params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (format!("p{i:02}"), p.value().clone()))
+            .collect();
+        Checkpoint::new(&Params::new(named))
+            .with_meta("policy", self)
+            .with_meta("env", &env)
+            .save(path)
+            .map_err(|e| checkpoint_error(path, e))
+    }
+
+    /// A policy saved for `env`; one for another env, or whose tensors do not fit, is an error
+    /// naming the file.
+    pub fn load(path: &Path, env: &str) -> Result<(Self, Vec<Var<f64>>), RlError> {
+        let error = |message: String| RlError::Checkpoint {
+            path: path.display().to_string(),
+            message,
+        };
+        let ck = Checkpoint::<f64>::load(path).map_err(|e| checkpoint_error(path, e))?;
+        let saved_for: String = ck.meta("env").map_err(|e| checkpoint_error(path, e))?;
+        if saved_for != env {
+            return Err(error(format!("is a policy for env '{saved_for}', not '{env}'")));
+        }
+        let policy: Self = ck.meta("policy").map_err(|e| checkpoint_error(path, e))?;
+        let params = policy
+            .shapes()
+            .into_iter()
+            .enumerate()
+            .map(|(i, shape)| {
+                let name = format!("p{i:02}");
+                match ck.tensor(&name) {
+                    Some(t) if t.shape() == shape => Ok(Var::param(t.clone())),
+                    Some(t) => Err(error(format!(
+                        "tensor {name} has shape {:?}, the policy needs {shape:?}",
+                        t.shape()
+                    ))),
+                    None => Err(error(format!("tensor {name} is missing"))),
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok((policy, params))
+    }
+}
+
+fn checkpoint_error(path: &Path, e: dynamics::CheckpointError) -> RlError {
+    RlError::Checkpoint {
+        path: path.display().to_string(),
+        message: e.to_string(),
     }
 }

@@ -146,3 +146,23 @@ fn trpo_learns_to_reach_a_goal_within_its_kl_steps() {
     // Standing still costs 100 · 0.13 = 13; reaching the goal in 4 steps and staying, about 1.
     assert!(last > first + 3.0 && last > -6.0, "returns {curve:?}");
 }
+
+#[test]
+fn a_saved_policy_loads_back_and_one_for_another_env_is_refused() {
+    let mut rng = StdRng::seed_from_u64(4);
+    let policy = GaussianMlp::new(2, &[16], 2);
+    let params = policy.init(&mut rng, -0.7);
+    let dir = std::env::temp_dir().join(format!("rl-policy-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("policy.safetensors");
+    policy.save(&params, "nav", &path).unwrap();
+    let (loaded, back) = GaussianMlp::load(&path, "nav").unwrap();
+    assert_eq!(loaded, policy);
+    assert_eq!(flatten(&back), flatten(&params));
+    let e = GaussianMlp::load(&path, "cheetah").unwrap_err().to_string();
+    assert!(
+        e.contains("policy.safetensors") && e.contains("for env 'nav', not 'cheetah'"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
