@@ -36,10 +36,10 @@ pub fn sample(
     let mut episodes = vec![];
     while episodes.len() * horizon < steps {
         let mut e = Episode::default();
-        let mut obs = env.reset();
+        let mut obs = env.reset()?;
         for _ in 0..horizon {
             let a = policy.act(params, &obs, rng);
-            let (next, r) = env.step(&a);
+            let (next, r) = env.step(&a)?;
             e.obs.push(obs);
             e.actions.push(a);
             e.rewards.push(r);

@@ -2,10 +2,11 @@
 //! policies ([`policy`]), batches of episodes with GAE advantages over a linear feature baseline
 //! ([`batch`]), and the vanilla policy gradient and TRPO ([`trpo`]), whose Fisher-vector products
 //! are exact Hessian-vector products of the mean KL (no finite differences, unlike the thesis'
-//! reference code). The environments are anything that implements [`Env`]; [`nav`] is MAML's 2D
-//! navigation. Knows nothing of `adapt` or `imitate`.
+//! reference code). The environments are anything that implements [`Env`]: [`nav`] is MAML's 2D
+//! navigation, [`mujoco`] the MuJoCo envs of `envs` with their perturbations. Knows nothing of `adapt` or `imitate`.
 
 pub mod batch;
+pub mod mujoco;
 pub mod nav;
 pub mod policy;
 pub mod trpo;
@@ -20,13 +21,13 @@ pub trait Env {
     /// The episode's length.
     fn horizon(&self) -> usize;
     /// Starts an episode; returns the first observation.
-    fn reset(&mut self) -> Vec<f64>;
+    fn reset(&mut self) -> Result<Vec<f64>, RlError>;
     /// Applies `action`; returns the next observation and the reward.
-    fn step(&mut self, action: &[f64]) -> (Vec<f64>, f64);
+    fn step(&mut self, action: &[f64]) -> Result<(Vec<f64>, f64), RlError>;
 }
 
 /// What can go wrong; every message names what and where.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum RlError {
     #[error("batch: {steps} steps is fewer than one episode ({horizon} steps)")]
     ShortBatch { steps: usize, horizon: usize },
@@ -38,6 +39,8 @@ pub enum RlError {
     },
     #[error("policy: {0}")]
     Policy(String),
+    #[error(transparent)]
+    Env(#[from] envs::EnvError),
     #[error("policy checkpoint {path}: {message}")]
     Checkpoint { path: String, message: String },
 }

@@ -2,7 +2,7 @@
 //! moves by its action, clipped to ±0.1 per coordinate; the reward is the negative squared
 //! distance to a goal in the unit square [−0.5, 0.5]²; H = 100. A task is a goal.
 
-use crate::Env;
+use crate::{Env, RlError};
 use rand::Rng;
 
 pub const HORIZON: usize = 100;
@@ -38,16 +38,16 @@ impl Env for Nav {
         HORIZON
     }
 
-    fn reset(&mut self) -> Vec<f64> {
+    fn reset(&mut self) -> Result<Vec<f64>, RlError> {
         self.pos = [0.0; 2];
-        self.pos.to_vec()
+        Ok(self.pos.to_vec())
     }
 
-    fn step(&mut self, action: &[f64]) -> (Vec<f64>, f64) {
+    fn step(&mut self, action: &[f64]) -> Result<(Vec<f64>, f64), RlError> {
         for (p, a) in self.pos.iter_mut().zip(action) {
             *p += a.clamp(-MAX_STEP, MAX_STEP);
         }
         let d2 = (self.pos[0] - self.goal[0]).powi(2) + (self.pos[1] - self.goal[1]).powi(2);
-        (self.pos.to_vec(), -d2)
+        Ok((self.pos.to_vec(), -d2))
     }
 }

@@ -108,12 +108,15 @@ fn bad_batches_are_refused_naming_what_and_where() {
     let policy = GaussianMlp::new(2, &[8], 2);
     let params = policy.init(&mut rng, 0.0);
     let e = sample(&mut Nav::new([0.1, 0.1]), &policy, &params, 50, &mut rng).unwrap_err();
-    assert_eq!(
-        e,
-        RlError::ShortBatch {
-            steps: 50,
-            horizon: HORIZON
-        }
+    assert!(
+        matches!(
+            e,
+            RlError::ShortBatch {
+                steps: 50,
+                horizon: HORIZON
+            }
+        ),
+        "{e:?}"
     );
     assert_eq!(e.to_string(), "batch: 50 steps is fewer than one episode (100 steps)");
     let mut episodes = sample(&mut Nav::new([0.1, 0.1]), &policy, &params, 200, &mut rng).unwrap();
@@ -165,4 +168,25 @@ fn a_saved_policy_loads_back_and_one_for_another_env_is_refused() {
         "{e}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_mujoco_env_steps_as_envs_does_with_a_new_seed_each_episode() {
+    use crate::mujoco::Mujoco;
+    use envs::{EnvKind, Schedule};
+    let schedule = Schedule::Sampled(envs::suite::training(EnvKind::Cheetah));
+    let mut env = Mujoco::new(EnvKind::Cheetah, schedule.clone(), 50, 7).unwrap();
+    let mut direct = envs::Env::new(EnvKind::Cheetah).unwrap();
+    direct.set_schedule(schedule);
+    let actions: Vec<Vec<f64>> = (0..50).map(|t| vec![(t as f64 * 0.1).sin(); 6]).collect();
+    for seed in [7, 8] {
+        assert_eq!(env.reset().unwrap(), direct.reset(seed).unwrap(), "episode seed {seed}");
+        for a in &actions {
+            let (obs, r) = env.step(a).unwrap();
+            let s = direct.step(a).unwrap();
+            assert_eq!((obs, r), (s.obs, s.reward));
+        }
+    }
+    let e = env.step(&[0.0; 2]).unwrap_err().to_string();
+    assert!(e.ends_with("action has 2 entries, expected 6"), "{e}");
 }
