@@ -1,7 +1,7 @@
 use crate::batch::{cholesky_solve, discounted_returns, sample, samples, Episode, LinearBaseline};
 use crate::nav::{Nav, HORIZON};
 use crate::policy::GaussianMlp;
-use crate::trpo::{conjugate_gradient, fisher_vector_product, flatten, trpo_step, unflatten, TrpoConfig};
+use crate::trpo::{conjugate_gradient, flatten, trpo_step, unflatten, Fisher, TrpoConfig};
 use crate::{Env, RlError};
 use dynamics::{grad, Tensor, Var};
 use rand::rngs::StdRng;
@@ -29,7 +29,7 @@ fn the_fisher_vector_product_equals_finite_differences_of_the_kl_gradient() {
     let (m, l) = policy.forward(&params, &o);
     let (old_m, old_l) = (m.detach(), l.detach());
     let v: Vec<f64> = theta.iter().map(|_| rng.random_range(-1.0..1.0)).collect();
-    let exact = fisher_vector_product(&policy, &params, &o, &v);
+    let exact = Fisher::new(&policy, &params, &o).product(&v);
     let kl_grad = |t: &[f64]| {
         let p = unflatten(&params, t);
         flatten(&grad(&policy.kl(&p, &o, &old_m, &old_l), &p, false))

@@ -46,19 +46,36 @@ pub fn policy_gradient(policy: &GaussianMlp, params: &[Var<f64>], s: &Samples) -
     flatten(&g)
 }
 
-/// F v: the Hessian of the mean KL(π_params ‖ π) at π = π_params, times `v`, exactly.
-pub fn fisher_vector_product(policy: &GaussianMlp, params: &[Var<f64>], obs: &Var<f64>, v: &[f64]) -> Vec<f64> {
-    let (mean, log_std) = policy.forward(params, obs);
-    let kl = policy.kl(params, obs, &mean.detach(), &log_std.detach());
-    let g = grad(&kl, params, true);
-    let vs = unflatten(params, v);
-    let gv = g
-        .iter()
-        .zip(&vs)
-        .map(|(g, v)| g.mul(&Var::constant(v.value().clone())).sum())
-        .reduce(|a, b| a.add(&b))
-        .expect("parameters");
-    flatten(&grad(&gv, params, false))
+/// The Fisher matrix of the policy at `params` on `obs`: the Hessian of the mean
+/// KL(π_params ‖ π) at π = π_params. The KL's gradient graph is built once; each product
+/// differentiates it again, exactly.
+pub struct Fisher {
+    params: Vec<Var<f64>>,
+    kl_grad: Vec<Var<f64>>,
+}
+
+impl Fisher {
+    pub fn new(policy: &GaussianMlp, params: &[Var<f64>], obs: &Var<f64>) -> Self {
+        let (mean, log_std) = policy.forward(params, obs);
+        let kl = policy.kl(params, obs, &mean.detach(), &log_std.detach());
+        Self {
+            params: params.to_vec(),
+            kl_grad: grad(&kl, params, true),
+        }
+    }
+
+    /// F v.
+    pub fn product(&self, v: &[f64]) -> Vec<f64> {
+        let vs = unflatten(&self.params, v);
+        let gv = self
+            .kl_grad
+            .iter()
+            .zip(&vs)
+            .map(|(g, v)| g.mul(&Var::constant(v.value().clone())).sum())
+            .reduce(|a, b| a.add(&b))
+            .expect("parameters");
+        flatten(&grad(&gv, &self.params, false))
+    }
 }
 
 /// Solves `F x = g` by `iterations` of conjugate gradient (F symmetric positive semi-definite).
@@ -126,14 +143,15 @@ pub fn trpo_step(
         let (m, l) = policy.forward(params, &s.obs);
         (m.detach(), l.detach())
     };
-    let g = flatten(&grad(&surrogate(policy, params, s, &old_log_prob), params, false));
+    let g = policy_gradient(policy, params, s);
     if let Some(i) = g.iter().position(|x| !x.is_finite()) {
         return Err(RlError::Policy(format!(
             "the policy gradient's entry {i} is not finite"
         )));
     }
+    let fisher = Fisher::new(policy, params, &s.obs);
     let fvp = |v: &[f64]| {
-        let mut f = fisher_vector_product(policy, params, &s.obs, v);
+        let mut f = fisher.product(v);
         f.iter_mut().zip(v).for_each(|(f, v)| *f += cfg.damping * v);
         f
     };
