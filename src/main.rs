@@ -28,6 +28,8 @@ enum Command {
     /// Meta-imitation learning (one-shot reaching): demonstrations, training, evaluation.
     #[command(subcommand)]
     Imitate(cli::imitate::Imitate),
+    /// MAML for RL against pretraining, random initialization and an oracle (2D navigation).
+    MetaRl(cli::meta_rl::MetaRlArgs),
     /// Meta-train a model (Algorithm 6) into a run folder; --resume continues a killed run.
     Train(cli::train::TrainArgs),
     /// A closed-loop adaptive rollout (Algorithm 8) with its MCAP log, error plots and summary.
@@ -61,6 +63,7 @@ fn main() -> Result<()> {
         Command::Config(c) => cli::config::run(c),
         Command::Bench(b) => cli::bench::run(b),
         Command::Imitate(i) => cli::imitate::run(i),
+        Command::MetaRl(a) => cli::meta_rl::run(a),
         Command::Train(a) => cli::train::run(a),
         Command::Rollout(a) => cli::rollout::rollout(a),
         Command::Errors(a) => cli::rollout::errors(a),

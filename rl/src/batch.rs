@@ -50,6 +50,35 @@ pub fn sample(
     Ok(episodes)
 }
 
+/// `n` episodes of copies of `env` run side by side, one forward pass of the policy per time
+/// step for all of them (MAML's batches: 20 or 40 episodes of one task).
+pub fn sample_episodes<E: Env + Clone>(
+    env: &E,
+    n: usize,
+    policy: &GaussianMlp,
+    params: &[Var<f64>],
+    rng: &mut impl Rng,
+) -> Result<Vec<Episode>, RlError> {
+    let mut envs = vec![env.clone(); n];
+    let mut obs = envs.iter_mut().map(Env::reset).collect::<Result<Vec<_>, _>>()?;
+    let mut episodes = vec![Episode::default(); n];
+    for _ in 0..env.horizon() {
+        let actions = policy.act_rows(params, &obs, rng);
+        for (((env, e), o), a) in envs.iter_mut().zip(&mut episodes).zip(&mut obs).zip(actions) {
+            let (next, r) = env.step(&a)?;
+            e.obs.push(std::mem::replace(o, next));
+            e.actions.push(a);
+            e.rewards.push(r);
+        }
+    }
+    Ok(episodes)
+}
+
+/// The mean over episodes of the undiscounted return.
+pub fn mean_return(episodes: &[Episode]) -> f64 {
+    episodes.iter().map(Episode::total_reward).sum::<f64>() / episodes.len() as f64
+}
+
 /// rllab's baseline features of step `t` of `horizon`: o, o², t', t'², t'³, 1 (t' = t / 100,
 /// as rllab scales it).
 fn features(obs: &[f64], t: usize) -> Vec<f64> {

@@ -1,11 +1,13 @@
 //! Model-free learning on the same autodiff core as the dynamics models (issue 49): Gaussian MLP
 //! policies ([`policy`]), batches of episodes with GAE advantages over a linear feature baseline
-//! ([`batch`]), and the vanilla policy gradient and TRPO ([`trpo`]), whose Fisher-vector products
+//! ([`batch`]), the vanilla policy gradient and TRPO ([`trpo`]), whose Fisher-vector products
 //! are exact Hessian-vector products of the mean KL (no finite differences, unlike the thesis'
-//! reference code). The environments are anything that implements [`Env`]: [`nav`] is MAML's 2D
-//! navigation, [`mujoco`] the MuJoCo envs of `envs` with their perturbations. Knows nothing of `adapt` or `imitate`.
+//! reference code), and MAML for RL with its baselines ([`maml`]). The environments are anything
+//! that implements [`Env`]: [`nav`] is MAML's 2D navigation, [`mujoco`] the MuJoCo envs of `envs`
+//! with their perturbations. Knows nothing of `adapt` or `imitate`.
 
 pub mod batch;
+pub mod maml;
 pub mod mujoco;
 pub mod nav;
 pub mod policy;

@@ -1,5 +1,6 @@
-//! A Gaussian MLP policy: the mean is a tanh MLP of the observation, the standard deviation a
-//! learned vector (state-independent, as in rllab and the thesis' TRPO).
+//! A Gaussian MLP policy: the mean is an MLP of the observation (tanh, or ReLU as MAML's
+//! policies), the standard deviation a learned vector (state-independent, as in rllab and the
+//! thesis' TRPO).
 
 use crate::RlError;
 use dynamics::nn::glorot_uniform;
@@ -14,6 +15,17 @@ pub struct GaussianMlp {
     pub obs: usize,
     pub act: usize,
     pub hidden: Vec<usize>,
+    #[serde(default)]
+    pub activation: Activation,
+}
+
+/// The hidden layers' nonlinearity.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    #[default]
+    Tanh,
+    Relu,
 }
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
@@ -24,7 +36,12 @@ impl GaussianMlp {
             obs,
             act,
             hidden: hidden.to_vec(),
+            activation: Activation::Tanh,
         }
+    }
+
+    pub fn with_activation(self, activation: Activation) -> Self {
+        Self { activation, ..self }
     }
 
     fn layers(&self) -> Vec<(usize, usize)> {
@@ -71,7 +88,10 @@ impl GaussianMlp {
         for i in 0..n {
             h = Linear::forward(&params[2 * i], &params[2 * i + 1], &h);
             if i + 1 < n {
-                h = h.tanh();
+                h = match self.activation {
+                    Activation::Tanh => h.tanh(),
+                    Activation::Relu => h.relu(),
+                };
             }
         }
         (h, params[2 * n].clone())
@@ -104,21 +124,33 @@ impl GaussianMlp {
 
     /// An action for `obs` (one row): the mean plus the noise.
     pub fn act(&self, params: &[Var<f64>], obs: &[f64], rng: &mut impl Rng) -> Vec<f64> {
+        self.act_rows(params, &[obs.to_vec()], rng).pop().expect("one row")
+    }
+
+    /// An action for each observation, with one forward pass for all of them.
+    pub fn act_rows(&self, params: &[Var<f64>], obs: &[Vec<f64>], rng: &mut impl Rng) -> Vec<Vec<f64>> {
         let _quiet = dynamics::no_grad();
-        let (mean, log_std) = self.forward(params, &Var::constant(Tensor::from_vec(obs.to_vec(), (1, self.obs))));
+        let flat = obs.iter().flatten().copied().collect();
+        let (mean, log_std) = self.forward(params, &Var::constant(Tensor::from_vec(flat, (obs.len(), self.obs))));
+        let std: Vec<f64> = log_std.value().data().iter().map(|s| s.exp()).collect();
         mean.value()
             .data()
-            .iter()
-            .zip(log_std.value().data())
-            .map(|(m, s)| {
-                let e: f64 = StandardNormal.sample(rng);
-                m + s.exp() * e
+            .chunks(self.act)
+            .map(|row| {
+                row.iter()
+                    .zip(&std)
+                    .map(|(m, s)| {
+                        let e: f64 = StandardNormal.sample(rng);
+                        m + s * e
+                    })
+                    .collect()
             })
             .collect()
     }
 
-    /// Saves the policy for `env` (named in the header and checked by [`GaussianMlp::load`]).
-    pub fn save(&self, params: &[Var<f64>], env: &str, path: &Path) -> Result<(), RlError> {
+    /// Saves the policy for `env` (named in the header and checked by [`GaussianMlp::load`])
+    /// after `iterations` of training (what a resumed run continues from).
+    pub fn save(&self, params: &[Var<f64>], env: &str, iterations: usize, path: &Path) -> Result<(), RlError> {
         let named = params
             .iter()
             .enumerate()
@@ -127,13 +159,14 @@ impl GaussianMlp {
         Checkpoint::new(&Params::new(named))
             .with_meta("policy", self)
             .with_meta("env", &env)
+            .with_meta("iterations", &iterations)
             .save(path)
             .map_err(|e| checkpoint_error(path, e))
     }
 
     /// A policy saved for `env`; one for another env, or whose tensors do not fit, is an error
     /// naming the file.
-    pub fn load(path: &Path, env: &str) -> Result<(Self, Vec<Var<f64>>), RlError> {
+    pub fn load(path: &Path, env: &str) -> Result<Saved, RlError> {
         let error = |message: String| RlError::Checkpoint {
             path: path.display().to_string(),
             message,
@@ -144,6 +177,7 @@ impl GaussianMlp {
             return Err(error(format!("is a policy for env '{saved_for}', not '{env}'")));
         }
         let policy: Self = ck.meta("policy").map_err(|e| checkpoint_error(path, e))?;
+        let iterations: usize = ck.meta("iterations").map_err(|e| checkpoint_error(path, e))?;
         let params = policy
             .shapes()
             .into_iter()
@@ -160,8 +194,19 @@ impl GaussianMlp {
                 }
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok((policy, params))
+        Ok(Saved {
+            policy,
+            params,
+            iterations,
+        })
     }
+}
+
+/// A policy as [`GaussianMlp::load`] reads it.
+pub struct Saved {
+    pub policy: GaussianMlp,
+    pub params: Vec<Var<f64>>,
+    pub iterations: usize,
 }
 
 fn checkpoint_error(path: &Path, e: dynamics::CheckpointError) -> RlError {

@@ -158,11 +158,12 @@ fn a_saved_policy_loads_back_and_one_for_another_env_is_refused() {
     let dir = std::env::temp_dir().join(format!("rl-policy-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("policy.safetensors");
-    policy.save(&params, "nav", &path).unwrap();
-    let (loaded, back) = GaussianMlp::load(&path, "nav").unwrap();
-    assert_eq!(loaded, policy);
-    assert_eq!(flatten(&back), flatten(&params));
-    let e = GaussianMlp::load(&path, "cheetah").unwrap_err().to_string();
+    policy.save(&params, "nav", 7, &path).unwrap();
+    let saved = GaussianMlp::load(&path, "nav").unwrap();
+    assert_eq!(saved.policy, policy);
+    assert_eq!(flatten(&saved.params), flatten(&params));
+    assert_eq!(saved.iterations, 7);
+    let e = GaussianMlp::load(&path, "cheetah").err().unwrap().to_string();
     assert!(
         e.contains("policy.safetensors") && e.contains("for env 'nav', not 'cheetah'"),
         "{e}"
@@ -189,4 +190,121 @@ fn a_mujoco_env_steps_as_envs_does_with_a_new_seed_each_episode() {
     }
     let e = env.step(&[0.0; 2]).unwrap_err().to_string();
     assert!(e.ends_with("action has 2 entries, expected 6"), "{e}");
+}
+
+mod maml {
+    use crate::maml::{adapt, meta_kl, meta_surrogate, MamlConfig, MetaFisher, Order, TaskBatch};
+    use crate::nav::Nav;
+    use crate::policy::GaussianMlp;
+    use crate::trpo::{flatten, unflatten, Fisher};
+    use dynamics::{grad, Var};
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    fn norm(x: &[f64]) -> f64 {
+        x.iter().map(|a| a * a).sum::<f64>().sqrt()
+    }
+
+    fn dot(a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| x * y).sum()
+    }
+
+    /// A small tanh policy (smooth, for finite differences) and two tasks' batches.
+    fn setup(seed: u64) -> (GaussianMlp, Vec<Var<f64>>, Vec<TaskBatch>, MamlConfig) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let policy = GaussianMlp::new(2, &[8], 2);
+        let params = policy.init(&mut rng, -0.5);
+        let theta: Vec<f64> = flatten(&params)
+            .iter()
+            .map(|x| x + rng.random_range(-0.3..0.3))
+            .collect();
+        let params = unflatten(&params, &theta);
+        // A large inner step, so that the inner step's curvature matters.
+        let cfg = MamlConfig {
+            episodes: 3,
+            inner_lr: 0.5,
+            ..MamlConfig::default()
+        };
+        let batches = [[0.3, -0.2], [-0.4, 0.1]]
+            .map(|g| TaskBatch::sample(&Nav::new(g), &policy, &params, &cfg, &mut rng).unwrap())
+            .into();
+        (policy, params, batches, cfg)
+    }
+
+    #[test]
+    fn the_meta_gradient_goes_through_the_inner_step_exactly() {
+        let (policy, params, batches, cfg) = setup(5);
+        let theta = flatten(&params);
+        let v: Vec<f64> = {
+            let mut rng = StdRng::seed_from_u64(6);
+            theta.iter().map(|_| rng.random_range(-1.0..1.0)).collect()
+        };
+        let at = |cfg: &MamlConfig, t: &[f64]| meta_surrogate(&policy, &unflatten(&params, t), &batches, cfg).item();
+        let eps = 1e-5;
+        let plus: Vec<f64> = theta.iter().zip(&v).map(|(t, v)| t + eps * v).collect();
+        let minus: Vec<f64> = theta.iter().zip(&v).map(|(t, v)| t - eps * v).collect();
+        let fd = (at(&cfg, &plus) - at(&cfg, &minus)) / (2.0 * eps);
+        let directional = |order| {
+            let cfg = MamlConfig { order, ..cfg };
+            dot(
+                &flatten(&grad(&meta_surrogate(&policy, &params, &batches, &cfg), &params, false)),
+                &v,
+            )
+        };
+        let (exact, first) = (directional(Order::Second), directional(Order::First));
+        assert!(
+            (exact - fd).abs() < 1e-6 * fd.abs().max(1.0),
+            "exact {exact} vs finite differences {fd}"
+        );
+        // The first-order approximation misses the inner step's curvature: a meta-step that
+        // dropped the second order would fail the line above.
+        assert!((first - fd).abs() > 1e-3 * fd.abs(), "first order {first} vs {fd}");
+    }
+
+    #[test]
+    fn the_meta_steps_fisher_product_is_the_kls_exact_hessian() {
+        let (policy, params, batches, cfg) = setup(7);
+        let theta = flatten(&params);
+        let mut rng = StdRng::seed_from_u64(8);
+        let v: Vec<f64> = theta.iter().map(|_| rng.random_range(-1.0..1.0)).collect();
+        let exact = MetaFisher::new(&policy, &params, &batches, &cfg).product(&v);
+        // The same product by differentiating the KL three times.
+        let third = Fisher::of(&meta_kl(&policy, &params, &batches, &cfg), &params).product(&v);
+        let kl_grad = |t: &[f64]| {
+            let p = unflatten(&params, t);
+            flatten(&grad(&meta_kl(&policy, &p, &batches, &cfg), &p, false))
+        };
+        let eps = 1e-5;
+        let plus: Vec<f64> = theta.iter().zip(&v).map(|(t, v)| t + eps * v).collect();
+        let minus: Vec<f64> = theta.iter().zip(&v).map(|(t, v)| t - eps * v).collect();
+        let fd: Vec<f64> = kl_grad(&plus)
+            .iter()
+            .zip(kl_grad(&minus))
+            .map(|(a, b)| (a - b) / (2.0 * eps))
+            .collect();
+        let diff: Vec<f64> = exact.iter().zip(&fd).map(|(a, b)| a - b).collect();
+        assert!(norm(&exact) > 1e-3 && dot(&exact, &v) > 0.0);
+        assert!(
+            norm(&diff) / norm(&exact) < 1e-6,
+            "relative error {}",
+            norm(&diff) / norm(&exact)
+        );
+        let diff: Vec<f64> = exact.iter().zip(&third).map(|(a, b)| a - b).collect();
+        assert!(
+            norm(&diff) / norm(&exact) < 1e-9,
+            "against the third derivative: {}",
+            norm(&diff) / norm(&exact)
+        );
+        // The KL is zero, with a zero gradient, where the batches were sampled.
+        assert!(meta_kl(&policy, &params, &batches, &cfg).item().abs() < 1e-12);
+        assert!(norm(&kl_grad(&theta)) < 1e-10);
+    }
+
+    #[test]
+    fn an_inner_step_ascends_its_tasks_objective() {
+        let (policy, params, batches, _) = setup(9);
+        let objective = |p: &[Var<f64>]| crate::maml::vpg_objective(&policy, p, &batches[0].pre).item();
+        let adapted = adapt(&policy, &params, &batches[0].pre, 0.01, Order::Second);
+        assert!(objective(&adapted) > objective(&params));
+    }
 }

@@ -39,28 +39,25 @@ pub fn surrogate(policy: &GaussianMlp, params: &[Var<f64>], s: &Samples, old_log
         .mean()
 }
 
-/// The policy gradient at `params` (the surrogate's gradient there), flat.
-pub fn policy_gradient(policy: &GaussianMlp, params: &[Var<f64>], s: &Samples) -> Vec<f64> {
-    let old = policy.log_prob(params, &s.obs, &s.actions).detach();
-    let g = grad(&surrogate(policy, params, s, &old), params, false);
-    flatten(&g)
-}
-
-/// The Fisher matrix of the policy at `params` on `obs`: the Hessian of the mean
-/// KL(π_params ‖ π) at π = π_params. The KL's gradient graph is built once; each product
-/// differentiates it again, exactly.
+/// The Fisher matrix at `params`: the Hessian of a mean KL(π_params ‖ π(θ)) at θ = params. The
+/// KL's gradient graph is built once; each product differentiates it again, exactly.
 pub struct Fisher {
     params: Vec<Var<f64>>,
     kl_grad: Vec<Var<f64>>,
 }
 
 impl Fisher {
+    /// The policy's Fisher on `obs`.
     pub fn new(policy: &GaussianMlp, params: &[Var<f64>], obs: &Var<f64>) -> Self {
         let (mean, log_std) = policy.forward(params, obs);
-        let kl = policy.kl(params, obs, &mean.detach(), &log_std.detach());
+        Self::of(&policy.kl(params, obs, &mean.detach(), &log_std.detach()), params)
+    }
+
+    /// The Hessian of `kl` (built at `params`, zero there) with respect to `params`.
+    pub fn of(kl: &Var<f64>, params: &[Var<f64>]) -> Self {
         Self {
             params: params.to_vec(),
-            kl_grad: grad(&kl, params, true),
+            kl_grad: grad(kl, params, true),
         }
     }
 
@@ -143,40 +140,59 @@ pub fn trpo_step(
         let (m, l) = policy.forward(params, &s.obs);
         (m.detach(), l.detach())
     };
-    let g = policy_gradient(policy, params, s);
+    let fisher = Fisher::new(policy, params, &s.obs);
+    trust_region_step(
+        params,
+        |p| surrogate(policy, p, s, &old_log_prob),
+        |p| policy.kl(p, &s.obs, &old_mean, &old_log_std),
+        |v| fisher.product(v),
+        cfg,
+    )
+}
+
+/// A trust-region step on any objective of the parameters: ascend `surrogate` along the natural
+/// gradient (`fisher`: the products of the Hessian of `kl` at `params`, where `kl` is zero),
+/// scaled so that the quadratic model of the KL is `max_kl`, and halve it until the surrogate
+/// gains and `kl` is within bounds. TRPO is this on one batch; MAML's meta-step, on the
+/// post-adaptation batches through the inner step.
+pub fn trust_region_step(
+    params: &[Var<f64>],
+    surrogate: impl Fn(&[Var<f64>]) -> Var<f64>,
+    kl: impl Fn(&[Var<f64>]) -> Var<f64>,
+    fisher: impl Fn(&[f64]) -> Vec<f64>,
+    cfg: &TrpoConfig,
+) -> Result<(Vec<Var<f64>>, StepReport), RlError> {
+    let before = surrogate(params);
+    let g = flatten(&grad(&before, params, false));
+    let before = before.item();
     if let Some(i) = g.iter().position(|x| !x.is_finite()) {
         return Err(RlError::Policy(format!(
             "the policy gradient's entry {i} is not finite"
         )));
     }
-    let fisher = Fisher::new(policy, params, &s.obs);
     let fvp = |v: &[f64]| {
-        let mut f = fisher.product(v);
+        let mut f = fisher(v);
         f.iter_mut().zip(v).for_each(|(f, v)| *f += cfg.damping * v);
         f
     };
     let x = conjugate_gradient(fvp, &g, cfg.cg_iterations);
     let shs = dot(&x, &fvp(&x));
-    let theta = flatten(params);
-    let before = surrogate(policy, params, s, &old_log_prob).item();
+    let rejected = StepReport {
+        surrogate_gain: 0.0,
+        kl: 0.0,
+        backtracks: None,
+    };
     if shs <= 0.0 || !shs.is_finite() {
-        return Ok((
-            params.to_vec(),
-            StepReport {
-                surrogate_gain: 0.0,
-                kl: 0.0,
-                backtracks: None,
-            },
-        ));
+        return Ok((params.to_vec(), rejected));
     }
+    let theta = flatten(params);
     let scale = (2.0 * cfg.max_kl / shs).sqrt();
     for k in 0..cfg.backtracks {
         let frac = 0.5f64.powi(k as i32) * scale;
         let candidate: Vec<f64> = theta.iter().zip(&x).map(|(t, d)| t + frac * d).collect();
         let new = unflatten(params, &candidate);
-        let _quiet = dynamics::no_grad();
-        let gain = surrogate(policy, &new, s, &old_log_prob).item() - before;
-        let kl = policy.kl(&new, &s.obs, &old_mean, &old_log_std).item();
+        let gain = surrogate(&new).item() - before;
+        let kl = kl(&new).item();
         if gain > 0.0 && kl <= cfg.max_kl {
             return Ok((
                 new,
@@ -188,12 +204,5 @@ pub fn trpo_step(
             ));
         }
     }
-    Ok((
-        params.to_vec(),
-        StepReport {
-            surrogate_gain: 0.0,
-            kl: 0.0,
-            backtracks: None,
-        },
-    ))
+    Ok((params.to_vec(), rejected))
 }

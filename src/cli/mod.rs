@@ -5,6 +5,7 @@ pub mod bench;
 pub mod config;
 pub mod eval;
 pub mod imitate;
+pub mod meta_rl;
 pub mod progress;
 pub mod report;
 pub mod rollout;
