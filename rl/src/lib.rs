@@ -2,7 +2,7 @@
 //! policies ([`policy`]), batches of episodes with GAE advantages over a linear feature baseline
 //! ([`batch`]), the vanilla policy gradient and TRPO ([`trpo`]), whose Fisher-vector products
 //! are exact Hessian-vector products of the mean KL (no finite differences, unlike the thesis'
-//! reference code), and MAML for RL with its baselines ([`maml`]). The environments are anything
+//! reference code), PPO's clipped surrogate ([`ppo`]), and MAML for RL with its baselines ([`maml`]). The environments are anything
 //! that implements [`Env`]: [`nav`] is MAML's 2D navigation, [`mujoco`] the MuJoCo envs of `envs`
 //! with their perturbations. Knows nothing of `adapt` or `imitate`.
 
@@ -11,6 +11,7 @@ pub mod maml;
 pub mod mujoco;
 pub mod nav;
 pub mod policy;
+pub mod ppo;
 pub mod trpo;
 
 #[cfg(test)]

@@ -151,6 +151,37 @@ fn trpo_learns_to_reach_a_goal_within_its_kl_steps() {
 }
 
 #[test]
+fn ppo_learns_to_reach_a_goal_and_its_clip_binds() {
+    use crate::ppo::{clipped_surrogate, ppo_update, PpoConfig};
+    let mut rng = StdRng::seed_from_u64(3);
+    let mut env = Nav::new([0.3, -0.2]);
+    let policy = GaussianMlp::new(env.obs_dim(), &[32, 32], env.act_dim());
+    let mut params = policy.init(&mut rng, -1.0);
+    let cfg = PpoConfig {
+        lr: 3e-3,
+        ..PpoConfig::default()
+    };
+    let mut adam = dynamics::optim::Adam::new(cfg.lr);
+    let mean_return = |eps: &[Episode]| eps.iter().map(Episode::total_reward).sum::<f64>() / eps.len() as f64;
+    let mut curve = vec![];
+    for _ in 0..15 {
+        let episodes = sample(&mut env, &policy, &params, 2000, &mut rng).unwrap();
+        curve.push(mean_return(&episodes));
+        let s = samples(&episodes, 0.99, 0.95).unwrap();
+        let old = policy.log_prob(&params, &s.obs, &s.actions).detach();
+        // At the sampling policy the ratio is 1: nothing is clipped and the surrogate is mean(A) = 0.
+        let (at_start, binds) = clipped_surrogate(&policy, &params, &s, &old, cfg.clip);
+        assert!(at_start.item().abs() < 1e-9 && binds == 0.0);
+        let (next, report) = ppo_update(&policy, &params, &s, &cfg, &mut adam, &mut rng).unwrap();
+        // Ten epochs move the policy, and the clip is what holds some ratios back.
+        assert!(report.kl > 0.0 && report.clipped > 0.0, "{report:?}");
+        params = next;
+    }
+    let (first, last) = (curve[0], *curve.last().unwrap());
+    assert!(last > first + 3.0 && last > -6.0, "returns {curve:?}");
+}
+
+#[test]
 fn a_saved_policy_loads_back_and_one_for_another_env_is_refused() {
     let mut rng = StdRng::seed_from_u64(4);
     let policy = GaussianMlp::new(2, &[16], 2);
