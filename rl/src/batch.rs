@@ -59,7 +59,7 @@ pub fn sample_episodes<E: Env + Clone>(
     params: &[Var<f64>],
     rng: &mut impl Rng,
 ) -> Result<Vec<Episode>, RlError> {
-    let mut envs = vec![env.clone(); n];
+    let mut envs: Vec<E> = (0..n).map(|i| env.fork(i)).collect();
     let mut obs = envs.iter_mut().map(Env::reset).collect::<Result<Vec<_>, _>>()?;
     let mut episodes = vec![Episode::default(); n];
     for _ in 0..env.horizon() {

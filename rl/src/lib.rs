@@ -3,10 +3,11 @@
 //! ([`batch`]), the vanilla policy gradient and TRPO ([`trpo`]), whose Fisher-vector products
 //! are exact Hessian-vector products of the mean KL (no finite differences, unlike the thesis'
 //! reference code), PPO's clipped surrogate ([`ppo`]), and MAML for RL with its baselines ([`maml`]). The environments are anything
-//! that implements [`Env`]: [`nav`] is MAML's 2D navigation, [`mujoco`] the MuJoCo envs of `envs`
-//! with their perturbations. Knows nothing of `adapt` or `imitate`.
+//! that implements [`Env`]: [`nav`] is MAML's 2D navigation, [`locomotion`] its goal-velocity
+//! and goal-direction tasks, [`mujoco`] the MuJoCo envs of `envs` with their perturbations. Knows nothing of `adapt` or `imitate`.
 
 pub mod batch;
+pub mod locomotion;
 pub mod maml;
 pub mod mujoco;
 pub mod nav;
@@ -27,6 +28,15 @@ pub trait Env {
     fn reset(&mut self) -> Result<Vec<f64>, RlError>;
     /// Applies `action`; returns the next observation and the reward.
     fn step(&mut self, action: &[f64]) -> Result<(Vec<f64>, f64), RlError>;
+    /// The env of the `i`-th of a batch's side-by-side episodes: a copy (an env with reset noise
+    /// gives each its own seed).
+    fn fork(&self, i: usize) -> Self
+    where
+        Self: Clone,
+    {
+        let _ = i;
+        self.clone()
+    }
 }
 
 /// What can go wrong; every message names what and where.

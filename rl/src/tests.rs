@@ -339,3 +339,33 @@ mod maml {
         assert!(objective(&adapted) > objective(&params));
     }
 }
+
+#[test]
+fn locomotion_rewards_the_goal_and_forks_start_apart() {
+    use crate::locomotion::{Goal, Locomotion};
+    use envs::EnvKind;
+    let actions: Vec<Vec<f64>> = (0..30).map(|t| vec![(t as f64 * 0.3).sin(); 6]).collect();
+    let run = |goal| {
+        let mut env = Locomotion::new(EnvKind::Cheetah, goal, 30, 11).unwrap();
+        env.reset().unwrap();
+        actions.iter().map(|a| env.step(a).unwrap().1).collect::<Vec<f64>>()
+    };
+    let (forward, backward) = (run(Goal::Direction(1.0)), run(Goal::Direction(-1.0)));
+    let still = run(Goal::Velocity(0.0));
+    for ((f, b), s) in forward.iter().zip(&backward).zip(&still) {
+        // The same motion: the two directions' rewards differ only in the velocity's sign, and
+        // holding still is rewarded −|v| less the same control cost.
+        let ctrl = -(f + b) / 2.0;
+        assert!(ctrl >= 0.0);
+        assert!((s - (-(f + ctrl).abs() - ctrl)).abs() < 1e-12, "{f} {b} {s}");
+    }
+    assert!(forward.iter().any(|f| (f - backward[0]).abs() > 1e-6));
+    let task = Locomotion::new(EnvKind::Cheetah, Goal::Velocity(1.5), 30, 3)
+        .unwrap()
+        .oracle();
+    let (mut a, mut b) = (task.fork(0), task.fork(1));
+    let (oa, ob) = (a.reset().unwrap(), b.reset().unwrap());
+    assert_eq!(oa.len(), task.obs_dim());
+    assert_eq!(*oa.last().unwrap(), 1.5, "the oracle observes the goal");
+    assert_ne!(oa, ob, "side-by-side episodes start from different reset noise");
+}

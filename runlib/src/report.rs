@@ -143,20 +143,21 @@ pub fn registry() -> Result<Registry> {
 
 /// Every page of `docs/results/` as (file name, text), and the README's block.
 pub struct Report {
-    pub pages: Vec<(&'static str, String)>,
+    pub pages: Vec<(String, String)>,
     pub readme_block: String,
 }
 
 /// Builds the report from the committed data (run from the repository's root).
 pub fn build() -> Result<Report> {
     let registry = registry()?;
-    let pages = vec![
-        ("README.md", index(&registry, &headline(&registry, PAGES)?)),
-        ("learned-control.md", learned_control(&registry)?),
-        ("ablations.md", ablations()?),
-        ("imitation.md", imitation()?),
-        ("speed.md", speed()?),
+    let mut pages: Vec<(String, String)> = vec![
+        ("README.md".into(), index(&registry, &headline(&registry, PAGES)?)),
+        ("learned-control.md".into(), learned_control(&registry)?),
+        ("ablations.md".into(), ablations()?),
+        ("imitation.md".into(), imitation()?),
     ];
+    pages.extend(crate::meta_rl::page::pages(Path::new(DATA), GENERATED)?);
+    pages.push(("speed.md".into(), speed()?));
     let readme_block = format!(
         "{BEGIN}\n{}\n{}\nEvery page: [docs/results/](docs/results/README.md) (`limber report` rebuilds them from `docs/data/` and the committed runs).\n{END}",
         headline(&registry, "")?,
@@ -198,11 +199,12 @@ fn pages_table(registry: &Registry, from: &str) -> String {
         })
         .collect();
     format!(
-        "| page | what |\n|---|---|\n| [learned control]({}) | {} |\n| [ablations]({}) | what was tried on the way to `standard`, one row per change |\n| [meta-imitation]({}) | one-shot reaching from state and from pixels, MIL and its baselines |\n| [speed]({}) | the autodiff core and the planners against the JAX peers in `benches/peers/` |\n",
+        "| page | what |\n|---|---|\n| [learned control]({}) | {} |\n| [ablations]({}) | what was tried on the way to `standard`, one row per change |\n| [meta-imitation]({}) | one-shot reaching from state and from pixels, MIL and its baselines |\n| [meta-RL]({}) | MAML for RL against pretraining, random initialization and an oracle |\n| [speed]({}) | the autodiff core and the planners against the JAX peers in `benches/peers/` |\n",
         at("learned-control.md"),
         evals.join("; "),
         at("ablations.md"),
         at("imitation.md"),
+        at("meta-rl.md"),
         at("speed.md")
     )
 }

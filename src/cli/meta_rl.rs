@@ -24,11 +24,11 @@ pub struct MetaRlArgs {
 pub fn run(args: MetaRlArgs) -> Result<()> {
     let study = meta_rl::open(&args.config, &args.out)?;
     study.run(&*bars(args.quiet))?;
-    let summary = meta_rl::summary(&meta_rl::read_results(&study)?);
+    let summary = meta_rl::page::summary(&meta_rl::read_results(&study)?);
     println!(
         "Mean return on {} held-out tasks after each policy-gradient step (95% intervals over training seeds and tasks):\n\n{}",
         study.config.eval.tasks,
-        meta_rl::markdown(&summary)
+        meta_rl::page::markdown(&summary)
     );
     Ok(())
 }

@@ -2,21 +2,24 @@
 //! experiment folder. Every (method, training seed) trains into `models/<method>-s<seed>/` with
 //! its learning curve and resumes where a killed run stopped; the evaluation adapts each model on
 //! held-out tasks and writes `results/<method>-s<seed>.json`, one curve per task, which the
-//! results page (`limber report`) and its chart are built from.
+//! results page (`limber report`) and its chart are built from ([`page`]).
 
-use crate::plots::err;
+pub mod page;
+#[cfg(test)]
+mod tests;
+
 use crate::progress::Bars;
 use adapt::machine::Machine;
 use anyhow::{bail, Context, Result};
-use plotters::prelude::*;
 use rand::rngs::StdRng;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
+use rl::locomotion::Locomotion;
 use rl::maml::{adaptation_curve, meta_iteration, multitask_iteration, IterationReport, MamlConfig};
 use rl::nav::Nav;
 use rl::policy::{Activation, GaussianMlp};
 use rl::trpo::TrpoConfig;
+use rl::{Env, RlError};
 use serde::{Deserialize, Serialize};
-use stats::Interval;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -25,8 +28,8 @@ use std::time::Instant;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
-    /// The task family: only "nav" (2D navigation) so far.
-    pub domain: String,
+    /// The task family: `nav` (2D navigation), `cheetah-direction` or `cheetah-velocity`.
+    pub domain: Domain,
     /// Models per method that differ only in the training seed (0, 1, …).
     pub train_seeds: usize,
     pub methods: Vec<Method>,
@@ -76,6 +79,97 @@ pub struct EvalConfig {
     pub baseline_lrs: Vec<f64>,
     pub validation_tasks: usize,
     pub validation_seed: u64,
+}
+
+/// A family of tasks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Domain {
+    /// A goal position in the unit square (H = 100).
+    Nav,
+    /// The half-cheetah running forward or backward (H = 200).
+    CheetahDirection,
+    /// The half-cheetah holding a velocity in [0, 2) (H = 200).
+    CheetahVelocity,
+}
+
+/// The thesis' horizon of the locomotion tasks.
+pub const LOCOMOTION_HORIZON: usize = 200;
+
+impl Domain {
+    pub fn name(self) -> &'static str {
+        match self {
+            Domain::Nav => "nav",
+            Domain::CheetahDirection => "cheetah-direction",
+            Domain::CheetahVelocity => "cheetah-velocity",
+        }
+    }
+
+    /// A task drawn from the family (the goal-aware oracle's, with `oracle`).
+    fn sample(self, rng: &mut StdRng, oracle: bool) -> Result<Task, RlError> {
+        let goal = match self {
+            Domain::Nav => {
+                let t = Nav::sample(rng);
+                return Ok(Task::Nav(if oracle { t.oracle() } else { t }));
+            }
+            Domain::CheetahDirection => Locomotion::sample_direction(rng),
+            Domain::CheetahVelocity => Locomotion::sample_velocity(rng, 2.0),
+        };
+        let seed = rng.random::<u32>() as u64;
+        let t = Locomotion::new(envs::EnvKind::Cheetah, goal, LOCOMOTION_HORIZON, seed)?;
+        Ok(Task::Locomotion(Box::new(if oracle { t.oracle() } else { t })))
+    }
+}
+
+/// A task of any domain, as one env type for the algorithms.
+#[derive(Clone)]
+enum Task {
+    Nav(Nav),
+    Locomotion(Box<Locomotion>),
+}
+
+impl Env for Task {
+    fn obs_dim(&self) -> usize {
+        match self {
+            Task::Nav(t) => t.obs_dim(),
+            Task::Locomotion(t) => t.obs_dim(),
+        }
+    }
+
+    fn act_dim(&self) -> usize {
+        match self {
+            Task::Nav(t) => t.act_dim(),
+            Task::Locomotion(t) => t.act_dim(),
+        }
+    }
+
+    fn horizon(&self) -> usize {
+        match self {
+            Task::Nav(t) => t.horizon(),
+            Task::Locomotion(t) => t.horizon(),
+        }
+    }
+
+    fn reset(&mut self) -> Result<Vec<f64>, RlError> {
+        match self {
+            Task::Nav(t) => t.reset(),
+            Task::Locomotion(t) => t.reset(),
+        }
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<(Vec<f64>, f64), RlError> {
+        match self {
+            Task::Nav(t) => t.step(action),
+            Task::Locomotion(t) => t.step(action),
+        }
+    }
+
+    fn fork(&self, i: usize) -> Self {
+        match self {
+            Task::Nav(t) => Task::Nav(t.fork(i)),
+            Task::Locomotion(t) => Task::Locomotion(Box::new(t.fork(i))),
+        }
+    }
 }
 
 /// What is trained and compared.
@@ -133,20 +227,10 @@ pub struct Curves {
     pub ran_on: Machine,
 }
 
-const ENV: &str = "nav";
-
 /// Reads `config` and opens `out` for it: a folder made with another config is refused, so that
 /// its models and results are never mixed with another experiment's.
 pub fn open(config: &Path, out: &Path) -> Result<Study> {
-    let text = std::fs::read_to_string(config).with_context(|| format!("{}: cannot read", config.display()))?;
-    let parsed: Config = toml::from_str(&text).with_context(|| format!("{}", config.display()))?;
-    if parsed.domain != "nav" {
-        bail!(
-            "{}: domain \"{}\": only \"nav\" so far",
-            config.display(),
-            parsed.domain
-        );
-    }
+    let (text, parsed) = read_config(config)?;
     if parsed.train_seeds == 0 || parsed.methods.is_empty() || parsed.eval.maml_lrs.is_empty() {
         bail!(
             "{}: train_seeds, methods and eval.maml_lrs must not be empty",
@@ -174,6 +258,24 @@ pub fn open(config: &Path, out: &Path) -> Result<Study> {
     })
 }
 
+fn read_config(path: &Path) -> Result<(String, Config)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let parsed = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    Ok((text, parsed))
+}
+
+/// A committed folder and its experiment file, read only: the folder must have run that file.
+pub fn open_committed(config: &Path, out: &Path) -> Result<Study> {
+    let parsed = read_config(config)?.1;
+    if read_config(&out.join("config.toml"))?.1 != parsed {
+        bail!("{} ran another config than {}", out.display(), config.display());
+    }
+    Ok(Study {
+        config: parsed,
+        out: out.to_path_buf(),
+    })
+}
+
 /// The training-loop line of `train.jsonl`.
 #[derive(Serialize, Deserialize)]
 struct Line {
@@ -184,9 +286,15 @@ struct Line {
 }
 
 impl Study {
-    fn policy(&self, oracle: bool) -> GaussianMlp {
+    fn policy(&self, oracle: bool) -> Result<GaussianMlp> {
         let p = &self.config.policy;
-        GaussianMlp::new(if oracle { 4 } else { 2 }, &p.hidden, 2).with_activation(p.activation)
+        let task = self.config.domain.sample(&mut StdRng::seed_from_u64(0), oracle)?;
+        Ok(GaussianMlp::new(task.obs_dim(), &p.hidden, task.act_dim()).with_activation(p.activation))
+    }
+
+    /// The env name a policy checkpoint records.
+    fn env(&self) -> &'static str {
+        self.config.domain.name()
     }
 
     fn maml_config(&self) -> MamlConfig {
@@ -222,7 +330,7 @@ impl Study {
         let dir = self.model_dir(method, seed);
         std::fs::create_dir_all(&dir)?;
         let oracle = method == Method::Oracle;
-        let policy = self.policy(oracle);
+        let policy = self.policy(oracle)?;
         let (last, best, curve) = (
             dir.join("policy.safetensors"),
             dir.join("best.safetensors"),
@@ -230,7 +338,7 @@ impl Study {
         );
         let (mut params, done) = match last.exists() {
             true => {
-                let saved = GaussianMlp::load(&last, ENV)?;
+                let saved = GaussianMlp::load(&last, self.env())?;
                 if saved.policy != policy {
                     bail!("{}: another policy than the config's", last.display());
                 }
@@ -266,16 +374,9 @@ impl Study {
         for iteration in done..total {
             let started = Instant::now();
             let mut rng = StdRng::seed_from_u64(((seed as u64 + 1) << 32) | iteration as u64);
-            let tasks: Vec<Nav> = (0..self.config.train.meta_batch)
-                .map(|_| {
-                    let t = Nav::sample(&mut rng);
-                    if oracle {
-                        t.oracle()
-                    } else {
-                        t
-                    }
-                })
-                .collect();
+            let tasks = (0..self.config.train.meta_batch)
+                .map(|_| self.config.domain.sample(&mut rng, oracle))
+                .collect::<Result<Vec<_>, _>>()?;
             let (next, report) = match method {
                 Method::Maml => meta_iteration(&tasks, &policy, &params, &cfg, &mut rng)?,
                 _ => multitask_iteration(&tasks, &policy, &params, &cfg, &mut rng)?,
@@ -288,12 +389,12 @@ impl Study {
             // The returns were those of `params`, before this step: the best is kept as it was.
             if score(&line) > best_score {
                 best_score = score(&line);
-                save(&policy, &params, iteration, &best)?;
+                save(&policy, &params, self.env(), iteration, &best)?;
             }
             let mut f = std::fs::OpenOptions::new().append(true).open(&curve)?;
             writeln!(f, "{}", serde_json::to_string(&line)?)?;
             params = next;
-            save(&policy, &params, iteration + 1, &last)?;
+            save(&policy, &params, self.env(), iteration + 1, &last)?;
             bars.set_message(&format!(
                 "{} training seed {seed}: return {:.1}{}",
                 method.label(),
@@ -324,26 +425,25 @@ impl Study {
                 .with_context(|| format!("{}", path.display()));
         }
         let oracle = method == Method::Oracle;
-        let policy = self.policy(oracle);
+        let policy = self.policy(oracle)?;
         let params = match method {
             Method::Random => self.init(&policy, seed),
             _ => {
                 let best = self.model_dir(method, seed).join("best.safetensors");
-                GaussianMlp::load(&best, ENV)
+                GaussianMlp::load(&best, self.env())
                     .with_context(|| format!("{} s{seed} is not trained yet", method.name()))?
                     .params
             }
         };
         let e = &self.config.eval;
         let steps = e.maml_lrs.len();
-        let tasks = |n: usize, seed: u64| -> Vec<Nav> {
+        let tasks = |n: usize, seed: u64| -> Result<Vec<Task>> {
             let mut rng = StdRng::seed_from_u64(seed);
-            (0..n)
-                .map(|_| Nav::sample(&mut rng))
-                .map(|t| if oracle { t.oracle() } else { t })
-                .collect()
+            Ok((0..n)
+                .map(|_| self.config.domain.sample(&mut rng, oracle))
+                .collect::<Result<_, _>>()?)
         };
-        let curves = |tasks: &[Nav], lrs: &[f64], noise: u64| -> Result<Vec<Vec<f64>>> {
+        let curves = |tasks: &[Task], lrs: &[f64], noise: u64| -> Result<Vec<Vec<f64>>> {
             tasks
                 .iter()
                 .enumerate()
@@ -358,7 +458,7 @@ impl Study {
             Method::Maml => e.maml_lrs.clone(),
             Method::Oracle => vec![0.0; steps],
             Method::Pretrained | Method::Random => {
-                let validation = tasks(e.validation_tasks, e.validation_seed);
+                let validation = tasks(e.validation_tasks, e.validation_seed)?;
                 let mut best = (f64::NEG_INFINITY, e.baseline_lrs[0]);
                 for &lr in &e.baseline_lrs {
                     let c = curves(&validation, &vec![lr; steps], e.validation_seed)?;
@@ -373,7 +473,7 @@ impl Study {
         let result = Curves {
             method,
             seed,
-            curves: curves(&tasks(e.tasks, e.seed), &lrs, e.seed)?,
+            curves: curves(&tasks(e.tasks, e.seed)?, &lrs, e.seed)?,
             lrs,
             ran_on: Machine::this(),
         };
@@ -395,10 +495,10 @@ impl Study {
     }
 }
 
-fn save(policy: &GaussianMlp, params: &[dynamics::Var<f64>], iterations: usize, path: &Path) -> Result<()> {
+fn save(policy: &GaussianMlp, params: &[dynamics::Var<f64>], env: &str, iterations: usize, path: &Path) -> Result<()> {
     // Written beside and renamed, so a kill never leaves half a checkpoint.
     let tmp = path.with_extension("tmp");
-    policy.save(params, ENV, iterations, &tmp)?;
+    policy.save(params, env, iterations, &tmp)?;
     std::fs::rename(&tmp, path)?;
     Ok(())
 }
@@ -426,121 +526,4 @@ pub fn read_results(study: &Study) -> Result<Vec<(Method, Vec<Option<Curves>>)>>
             Ok((m, seeds))
         })
         .collect()
-}
-
-/// Each method's points after 0, 1, … adaptation steps: the mean over training seeds of each
-/// model's mean over the held-out tasks, with a 95% interval from the two-level bootstrap
-/// (training seeds, then tasks); `None` until a model of it is evaluated.
-pub fn summary(results: &[(Method, Vec<Option<Curves>>)]) -> Vec<(Method, usize, Vec<Interval>)> {
-    results
-        .iter()
-        .filter_map(|(m, seeds)| {
-            let done: Vec<&Curves> = seeds.iter().flatten().collect();
-            let steps = done.first()?.curves.first()?.len();
-            let points = (0..steps)
-                .map(|k| {
-                    let runs: Vec<Vec<f64>> = done.iter().map(|c| c.curves.iter().map(|t| t[k]).collect()).collect();
-                    stats::hierarchical_mean(&runs, stats::Bootstrap::default())
-                })
-                .collect();
-            Some((*m, done.len(), points))
-        })
-        .collect()
-}
-
-/// The summary as a Markdown table: a row per method, a column per number of steps.
-pub fn markdown(summary: &[(Method, usize, Vec<Interval>)]) -> String {
-    let steps = summary.iter().map(|(_, _, p)| p.len()).max().unwrap_or(0);
-    let mut md = String::from("| method | models |");
-    for k in 0..steps {
-        md += &format!(" {k} step{} |", if k == 1 { "" } else { "s" });
-    }
-    md += &format!("\n|---|---|{}\n", "---|".repeat(steps));
-    for (m, n, points) in summary {
-        md += &format!("| {} | {n} |", m.label());
-        for p in points {
-            md += &format!(" {:.1} [{:.1}, {:.1}] |", p.estimate, p.low, p.high);
-        }
-        md += "\n";
-    }
-    md
-}
-
-fn colour(m: Method) -> RGBColor {
-    match m {
-        Method::Maml => RGBColor(40, 110, 190),
-        Method::Pretrained => RGBColor(200, 140, 40),
-        Method::Random => RGBColor(150, 150, 150),
-        Method::Oracle => RGBColor(40, 150, 90),
-    }
-}
-
-/// The thesis' Figure 5 (left) as SVG: the return after each number of adaptation steps, a
-/// line per method with its 95% intervals as whiskers, the oracle dashed, labels at the lines'
-/// ends instead of a legend over the data.
-pub fn chart_svg(summary: &[(Method, usize, Vec<Interval>)], title: &str) -> Result<String> {
-    crate::plots::register_font();
-    let steps = summary.iter().map(|(_, _, p)| p.len()).max().unwrap_or(1);
-    let lo = summary
-        .iter()
-        .flat_map(|(_, _, p)| p.iter().map(|i| i.low))
-        .fold(f64::INFINITY, f64::min);
-    let hi = summary
-        .iter()
-        .flat_map(|(_, _, p)| p.iter().map(|i| i.high))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let pad = ((hi - lo) * 0.06).max(1e-6);
-    let mut svg = String::new();
-    {
-        let area = SVGBackend::with_string(&mut svg, (720, 420)).into_drawing_area();
-        area.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(&area)
-            .caption(title, ("sans-serif", 17))
-            .margin(12)
-            .margin_right(190)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(-0.15..(steps as f64 - 0.85), (lo - pad)..(hi + pad))
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_labels(steps)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .x_desc("policy-gradient steps on the new task")
-            .y_desc("mean return")
-            .light_line_style(RGBColor(235, 235, 235))
-            .label_style(("sans-serif", 13))
-            .draw()
-            .map_err(err)?;
-        for (m, _, points) in summary {
-            let c = colour(*m);
-            let xy: Vec<(f64, f64)> = points.iter().enumerate().map(|(k, p)| (k as f64, p.estimate)).collect();
-            match m {
-                Method::Oracle => chart
-                    .draw_series(DashedLineSeries::new(xy.clone(), 6, 4, c.stroke_width(2)))
-                    .map_err(err)?,
-                _ => chart
-                    .draw_series(LineSeries::new(xy.clone(), c.stroke_width(2)))
-                    .map_err(err)?,
-            };
-            chart
-                .draw_series(
-                    points
-                        .iter()
-                        .enumerate()
-                        .map(|(k, p)| ErrorBar::new_vertical(k as f64, p.low, p.estimate, p.high, c.filled(), 8)),
-                )
-                .map_err(err)?;
-            let (x, y) = *xy.last().expect("a point");
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    m.label().to_string(),
-                    (x + 0.08, y),
-                    ("sans-serif", 13).into_font().color(&c),
-                )))
-                .map_err(err)?;
-        }
-        area.present().map_err(err)?;
-    }
-    Ok(svg)
 }

@@ -1,0 +1,123 @@
+use super::*;
+use crate::progress::Bars;
+use crate::progress::Quiet;
+
+const SMALL: &str = r#"
+domain = "nav"
+train_seeds = 1
+methods = ["maml", "pretrained", "random"]
+[policy]
+hidden = [8]
+activation = "relu"
+log_std = 0.0
+[train]
+iterations = 3
+meta_batch = 2
+episodes = 2
+inner_lr = 0.1
+max_kl = 0.01
+gamma = 0.99
+lambda = 1.0
+[eval]
+tasks = 2
+seed = 9
+episodes = 2
+maml_lrs = [0.1, 0.05]
+baseline_lrs = [0.01, 0.1]
+validation_tasks = 2
+validation_seed = 5
+"#;
+
+/// Stops a run after `at` iterations, as a kill would.
+struct KillAt(u64);
+
+impl Bars for KillAt {
+    fn start(&self, _: u64, _: &str) {}
+    fn set_message(&self, _: &str) {}
+    fn set_length(&self, _: u64) {}
+    fn set_position(&self, position: u64) {
+        assert!(position < self.0, "killed");
+    }
+    fn finish(&self) {}
+}
+
+fn folder(name: &str) -> (PathBuf, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("limber-meta-rl-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("config.toml");
+    std::fs::write(&config, SMALL).unwrap();
+    (config, dir.join("out"))
+}
+
+/// The learning curve without its timings, and the final parameters.
+fn trained(study: &Study, m: Method) -> (Vec<String>, Vec<f64>) {
+    let dir = study.model_dir(m, 0);
+    let lines = std::fs::read_to_string(dir.join("train.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(",\"seconds\"").next().unwrap().to_string())
+        .collect();
+    let saved = GaussianMlp::load(&dir.join("policy.safetensors"), "nav").unwrap();
+    (lines, rl::trpo::flatten(&saved.params))
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_models_and_results() {
+    let (config, whole) = folder("whole");
+    let study = open(&config, &whole).unwrap();
+    let results = study.run(&Quiet).unwrap();
+    assert_eq!(results.len(), 3);
+    assert!(results.iter().all(|c| c.curves.len() == 2 && c.curves[0].len() == 3));
+    let (config_b, parts) = folder("parts");
+    let killed = open(&config_b, &parts).unwrap();
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| killed.run(&KillAt(2))));
+    assert!(outcome.is_err(), "the run was killed");
+    assert_eq!(trained(&killed, Method::Maml).0.len(), 2, "two iterations were done");
+    let resumed = open(&config_b, &parts).unwrap().run(&Quiet).unwrap();
+    for m in [Method::Maml, Method::Pretrained] {
+        assert_eq!(trained(&study, m), trained(&killed, m), "{m:?}");
+    }
+    let curves = |r: &[Curves]| r.iter().map(|c| (c.lrs.clone(), c.curves.clone())).collect::<Vec<_>>();
+    assert_eq!(curves(&results), curves(&resumed));
+}
+
+#[test]
+fn a_folder_of_another_experiment_is_refused() {
+    let (config, out) = folder("other");
+    open(&config, &out).unwrap();
+    std::fs::write(&config, SMALL.replace("iterations = 3", "iterations = 4")).unwrap();
+    let e = open(&config, &out).err().unwrap().to_string();
+    assert!(
+        e.contains("was made with another config") && e.contains("give another --out"),
+        "{e}"
+    );
+    std::fs::write(&config, SMALL.replace("domain = \"nav\"", "domain = \"cheetah\"")).unwrap();
+    let e = format!("{:#}", open(&config, &out).err().unwrap());
+    assert!(
+        e.contains("config.toml") && e.contains("unknown variant `cheetah`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_cheetah_direction_study_trains_and_evaluates_every_method() {
+    let (config, out) = folder("cheetah");
+    let small = SMALL
+        .replace("domain = \"nav\"", "domain = \"cheetah-direction\"")
+        .replace(
+            "methods = [\"maml\", \"pretrained\", \"random\"]",
+            "methods = [\"maml\", \"oracle\"]",
+        )
+        .replace("iterations = 3", "iterations = 1");
+    std::fs::write(&config, small).unwrap();
+    let results = open(&config, &out).unwrap().run(&Quiet).unwrap();
+    assert_eq!(results.len(), 2);
+    for r in &results {
+        assert!(r.curves.iter().flatten().all(|x| x.is_finite()), "{r:?}");
+    }
+    // The oracle's policy reads the goal: one input more than the cheetah's observation.
+    let oracle = GaussianMlp::load(&out.join("models/oracle-s0/best.safetensors"), "cheetah-direction").unwrap();
+    let maml = GaussianMlp::load(&out.join("models/maml-s0/best.safetensors"), "cheetah-direction").unwrap();
+    assert_eq!(oracle.policy.obs, maml.policy.obs + 1);
+}
