@@ -12,6 +12,7 @@ pub mod nn;
 pub mod normalizer;
 mod ops;
 pub mod optim;
+pub mod rows;
 pub mod sine;
 pub mod tensor;
 pub mod var;
@@ -21,6 +22,7 @@ pub use conv::{spatial_soft_argmax, Conv2d};
 pub use nn::{Linear, Lstm, LstmState, Mlp, Params};
 pub use normalizer::Normalizer;
 pub use ops::Gather;
+pub use rows::top_k_rows;
 pub use tensor::{Axis, Shape, Tensor};
 pub use var::{grad, no_grad, Var};
 

@@ -280,6 +280,29 @@ fn every_op_matches_finite_differences_to_second_order() {
             vec![a(rng, (2, 12)), a(rng, (2, 2)), a(rng, (1, 2))],
         ),
         (
+            "softmax over rows",
+            Box::new(|x| x[0].softmax_rows()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "log-softmax over rows",
+            Box::new(|x| x[0].log_softmax_rows()),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "cross-entropy",
+            Box::new(|x| x[0].cross_entropy(&[2, 0, 3])),
+            vec![a(rng, (3, 4))],
+        ),
+        (
+            "L2-normalised rows, then their cosines",
+            Box::new(|x| {
+                let (q, k) = (x[0].l2_normalize_rows(1e-8), x[1].l2_normalize_rows(1e-8));
+                q.matmul_t(&k, false, true)
+            }),
+            vec![a(rng, (2, 4)), a(rng, (3, 4))],
+        ),
+        (
             "spatial soft-argmax",
             Box::new(|x| spatial_soft_argmax(&x[0], 3, 4, 2)),
             vec![a(rng, (2, 3 * 4 * 2))],
@@ -479,4 +502,33 @@ fn gather_and_scatter_by_runs_match_their_definition() {
         }
         assert_eq!(back.value().data(), &want[..]);
     }
+}
+
+#[test]
+fn row_composites_have_their_definitions() {
+    let x = Var::constant(Tensor::from_vec(vec![1.0, 2.0, 3.0, -1.0, 0.0, 1000.0], (2, 3)));
+    let p = x.softmax_rows();
+    for row in p.value().data().chunks(3) {
+        assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12, "{row:?}");
+    }
+    // exp(1000) overflows; the shifted softmax does not.
+    assert!(p.value().all_finite() && (p.value().data()[5] - 1.0).abs() < 1e-12);
+    let log_p = x.log_softmax_rows();
+    for (l, q) in log_p.value().data().iter().zip(p.value().data()).take(3) {
+        assert!((l - q.ln()).abs() < 1e-12);
+    }
+    let ce = x.cross_entropy(&[2, 0]).item();
+    let want = -(log_p.value().data()[2] + log_p.value().data()[3]) / 2.0;
+    assert!((ce - want).abs() < 1e-12, "{ce} vs {want}");
+    let n = x.l2_normalize_rows(0.0);
+    for row in n.value().data().chunks(3) {
+        assert!((row.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+    let t = Tensor::from_vec(vec![0.1, 0.9, 0.5, 0.9, 3.0, 3.0, -1.0, 2.0], (2, 4));
+    assert_eq!(dynamics::top_k_rows(&t, 2), vec![vec![1, 3], vec![0, 1]]);
+    assert_eq!(
+        dynamics::top_k_rows(&t, 9)[1],
+        vec![0, 1, 3, 2],
+        "k beyond the row: all of it"
+    );
 }
