@@ -28,6 +28,9 @@ enum Command {
     /// Meta-imitation learning (one-shot reaching): demonstrations, training, evaluation.
     #[command(subcommand)]
     Imitate(cli::imitate::Imitate),
+    /// Model-free policies (TRPO) on the MuJoCo envs: the thesis' MF rows.
+    #[command(subcommand)]
+    Rl(cli::rl::Rl),
     /// MAML for RL against pretraining, random initialization and an oracle (2D navigation).
     MetaRl(cli::meta_rl::MetaRlArgs),
     /// Meta-train a model (Algorithm 6) into a run folder; --resume continues a killed run.
@@ -64,6 +67,7 @@ fn main() -> Result<()> {
         Command::Bench(b) => cli::bench::run(b),
         Command::Imitate(i) => cli::imitate::run(i),
         Command::MetaRl(a) => cli::meta_rl::run(a),
+        Command::Rl(r) => cli::rl::run(r),
         Command::Train(a) => cli::train::run(a),
         Command::Rollout(a) => cli::rollout::rollout(a),
         Command::Errors(a) => cli::rollout::errors(a),

@@ -1,5 +1,5 @@
 //! docs/reference/formats.md against what the code writes: a small training run, a rollout of
-//! it, its checkpoint and MCAP log, and the committed eval and meta-imitation folders must hold
+//! it, its checkpoint and MCAP log, and the committed eval, meta-imitation and meta-RL folders must hold
 //! exactly the files, keys and channels the page's tables name.
 
 use std::collections::BTreeSet;
@@ -49,6 +49,15 @@ fn files(dir: &Path) -> BTreeSet<String> {
         .collect()
 }
 
+/// A safetensors header's metadata keys, read as another tool reads them: 8 bytes of length,
+/// then JSON.
+fn safetensors_metadata(path: &Path) -> BTreeSet<String> {
+    let bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    header["__metadata__"].as_object().unwrap().keys().cloned().collect()
+}
+
 fn limber(args: &[&str]) {
     let out = Command::new(env!("CARGO_BIN_EXE_limber")).args(args).output().unwrap();
     assert!(
@@ -77,12 +86,10 @@ fn the_run_and_rollout_folders_checkpoint_and_log_are_what_the_page_says() {
         names(&md, "## A training run folder (`limber train --out DIR`)")
     );
 
-    // The header as another tool reads it: 8 bytes of length, then JSON.
-    let bytes = std::fs::read(run.join("checkpoint.safetensors")).unwrap();
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
-    let keys: BTreeSet<String> = header["__metadata__"].as_object().unwrap().keys().cloned().collect();
-    assert_eq!(keys, names(&md, "### A model checkpoint (`checkpoint.safetensors`)"));
+    assert_eq!(
+        safetensors_metadata(&run.join("checkpoint.safetensors")),
+        names(&md, "### A model checkpoint (`checkpoint.safetensors`)")
+    );
 
     let checkpoint = run.join("checkpoint.safetensors");
     limber(&[
@@ -158,4 +165,68 @@ fn the_committed_eval_and_imitation_folders_are_what_the_page_says() {
     for k in keys {
         assert!(page_row.contains(k.as_str()), "a row's key {k} is not on the page");
     }
+}
+
+#[test]
+fn the_committed_meta_rl_folder_is_what_the_page_says() {
+    let md = page();
+    let folder = root().join("docs/meta-rl/nav");
+    let listed = names(&md, "## A meta-RL experiment folder (`limber meta-rl --out DIR`)");
+    for f in files(&folder) {
+        assert!(
+            listed.iter().any(|n| n.starts_with(&f)),
+            "docs/meta-rl/nav/{f} is not on the page"
+        );
+    }
+    let model = folder.join("models/maml-s0");
+    let want: BTreeSet<String> = ["policy.safetensors", "best.safetensors", "train.jsonl"]
+        .map(String::from)
+        .into();
+    assert_eq!(files(&model), want);
+    let line = std::fs::read_to_string(model.join("train.jsonl")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    let keys: BTreeSet<String> = line.as_object().unwrap().keys().cloned().collect();
+    assert_eq!(keys, names(&md, "A line of `train.jsonl` is one iteration:"));
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(folder.join("results/maml-s0.json")).unwrap()).unwrap();
+    let page_row = md.lines().find(|l| l.contains("`results/METHOD-sSEED.json`")).unwrap();
+    for k in result.as_object().unwrap().keys() {
+        assert!(page_row.contains(k.as_str()), "a result's key {k} is not on the page");
+    }
+    let header = safetensors_metadata(&model.join("best.safetensors"));
+    assert_eq!(
+        header,
+        names(&md, "### Policies (`policy.safetensors`, `best.safetensors`)")
+    );
+}
+
+#[test]
+fn a_policy_run_folder_is_what_the_page_says() {
+    let md = page();
+    let dir = std::env::temp_dir().join(format!("limber-formats-rl-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    limber(&[
+        "rl",
+        "train",
+        "--steps",
+        "2000",
+        "--batch",
+        "1000",
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(
+        files(&dir),
+        names(&md, "## A policy run folder (`limber rl train --out DIR`)")
+    );
+    let line = std::fs::read_to_string(dir.join("train.jsonl")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    let keys: BTreeSet<String> = line.as_object().unwrap().keys().cloned().collect();
+    assert_eq!(keys, names(&md, "A line of a policy run's `train.jsonl`:"));
+    assert_eq!(
+        safetensors_metadata(&dir.join("policy.safetensors")),
+        names(&md, "### Policies (`policy.safetensors`, `best.safetensors`)")
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

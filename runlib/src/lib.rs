@@ -8,6 +8,7 @@ pub mod eval_charts;
 pub mod imitation;
 pub mod meta_rl;
 pub mod plots;
+pub mod policy_run;
 pub mod progress;
 pub mod report;
 pub mod run;

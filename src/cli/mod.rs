@@ -8,6 +8,7 @@ pub mod imitate;
 pub mod meta_rl;
 pub mod progress;
 pub mod report;
+pub mod rl;
 pub mod rollout;
 pub mod tasks;
 pub mod train;
