@@ -624,3 +624,86 @@ fn the_python_package_links_none_of_the_command_lines_crates() {
         assert!(!tree.lines().any(|l| l.starts_with(crate_)), "python/ links {crate_}");
     }
 }
+
+#[test]
+fn the_model_free_row_trains_its_policies_at_the_models_budget_and_caches_its_rollouts() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/adapt/tests/small.toml");
+    let dir = temp("eval-mf");
+    let eval = || {
+        limber(&[
+            "eval",
+            "--config",
+            config,
+            "--tasks",
+            "k",
+            "--methods",
+            "mf,random",
+            "--seeds",
+            "2",
+            "--train-seeds",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+            "--json",
+        ])
+    };
+    let (ok, _, err) = eval();
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("policy mf-arm-s0") && err.contains("policy mf-arm-s1"),
+        "{err}"
+    );
+    // Each policy trained with the model-based methods' data (small.toml's rollouts, in whole
+    // episodes of the arm's 500 steps) and its own seed.
+    let small: toml::Value = toml::from_str(&std::fs::read_to_string(config).unwrap()).unwrap();
+    let value = |key: &str| small["train"][key].as_integer().unwrap() as usize;
+    let budget = (value("random_rollouts") + (value("iterations") - 1) * value("rollouts")) * value("steps");
+    for seed in [0, 1] {
+        let run = dir.join(format!("models/mf-arm-s{seed}"));
+        let spec: toml::Value = toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
+        assert_eq!(
+            (spec["steps"].as_integer(), spec["seed"].as_integer()),
+            (Some(budget as i64), Some(seed))
+        );
+        let curve = std::fs::read_to_string(run.join("train.jsonl")).unwrap();
+        let last: serde_json::Value = serde_json::from_str(curve.lines().last().unwrap()).unwrap();
+        let steps = last["steps"].as_u64().unwrap() as usize;
+        assert!(
+            steps >= budget && steps < budget + 500,
+            "{steps} steps for a budget of {budget}"
+        );
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    let mf = json["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["method"] == "mf")
+        .unwrap();
+    assert_eq!(mf["train_runs"].as_u64(), Some(2));
+    // Run again: every rollout is cached, no policy trains.
+    let (ok, _, err) = eval();
+    assert!(ok && !err.contains("policy mf-"), "{err}");
+    // An MF oracle trains on a thesis task by letter: a user's task is refused, naming it.
+    let task = dir.join("my-task.toml");
+    let training = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/tasks/arm-training.toml");
+    std::fs::copy(training, &task).unwrap();
+    let (ok, _, err) = limber(&[
+        "eval",
+        "--config",
+        config,
+        "--task-file",
+        task.to_str().unwrap(),
+        "--methods",
+        "mf-oracle",
+        "--seeds",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("mf-oracle: task my-task is not a thesis test task"),
+        "{err}"
+    );
+}

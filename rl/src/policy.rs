@@ -122,6 +122,13 @@ impl GaussianMlp {
         per_dim.sum_to((rows, 1)).mean()
     }
 
+    /// The mean action for `obs` (one row): what an evaluated policy does.
+    pub fn mean_action(&self, params: &[Var<f64>], obs: &[f64]) -> Vec<f64> {
+        let _quiet = dynamics::no_grad();
+        let (mean, _) = self.forward(params, &Var::constant(Tensor::from_vec(obs.to_vec(), (1, self.obs))));
+        mean.value().data().to_vec()
+    }
+
     /// An action for `obs` (one row): the mean plus the noise.
     pub fn act(&self, params: &[Var<f64>], obs: &[f64], rng: &mut impl Rng) -> Vec<f64> {
         self.act_rows(params, &[obs.to_vec()], rng).pop().expect("one row")

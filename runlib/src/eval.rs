@@ -116,7 +116,7 @@ pub fn eval_files_locked(spec: &adapt::eval::EvalSpec, bars: &dyn Bars) -> Resul
     let clock = std::time::Instant::now();
     bars.start(0, "eval");
     let progress = |m: &str| bars.println(m);
-    let cells = adapt::eval::evaluate(spec, &progress)?;
+    let cells = adapt::eval::evaluate_with(spec, &progress, Some(&crate::policy_run::Trpo))?;
     bars.finish();
     let aggregate = adapt::eval::aggregate(&cells);
     let table = adapt::eval::markdown(&cells, &spec.methods);

@@ -19,6 +19,8 @@ fn colour(m: Method) -> RGBColor {
         Method::MbOracle => RGBColor(40, 150, 90),
         Method::TrueModel => RGBColor(0, 0, 0),
         Method::Random => RGBColor(170, 170, 170),
+        Method::Mf => RGBColor(190, 60, 50),
+        Method::MfOracle => RGBColor(120, 30, 25),
     }
 }
 

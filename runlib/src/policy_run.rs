@@ -1,11 +1,13 @@
 //! `limber rl train`: a model-free policy trained by TRPO on a MuJoCo env, in a run folder with
 //! its learning curve, resumable. On the training distribution this is the thesis' "MF" row at
 //! the model-based methods' data budget; on one test task, its "MF oracle". Settings default to
-//! the thesis' (table B.1.5: KL step 0.05, 50,000 steps per iteration over 50 episodes).
+//! the thesis' (table B.1.5: KL step 0.05, 50,000 steps per iteration over 50 episodes). It is
+//! also what trains `limber eval`'s `mf` and `mf-oracle` rows ([`Trpo`]).
 
 use crate::progress::Bars;
+use adapt::eval::{EvalError, Policy, PolicySpec, PolicyTrainer};
 use anyhow::{bail, Context, Result};
-use envs::{EnvKind, Schedule, Task};
+use envs::{Schedule, Task};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl::batch::{mean_return, sample, samples};
@@ -18,61 +20,18 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-/// What a policy run trains: everything that determines it (`config.toml` of its folder).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PolicyRunConfig {
-    pub env: EnvKind,
-    /// A test task's letter to train on (the MF oracle); none: the env's training distribution.
-    pub task: Option<char>,
-    /// Environment steps in all (whole iterations: rounded up to a multiple of `batch`).
-    pub steps: usize,
-    /// Environment steps per TRPO iteration.
-    pub batch: usize,
-    /// Steps per episode (default: the env's thesis T).
-    pub horizon: usize,
-    pub hidden: Vec<usize>,
-    pub max_kl: f64,
-    pub gamma: f64,
-    pub lambda: f64,
-    pub log_std: f64,
-    pub seed: u64,
-}
-
-impl PolicyRunConfig {
-    /// The thesis' TRPO settings for `env` with a budget of `steps`.
-    pub fn thesis(env: EnvKind, task: Option<char>, steps: usize, seed: u64) -> Self {
-        Self {
-            env,
-            task,
-            steps,
-            batch: 50_000,
-            horizon: envs::suite::horizon(env),
-            hidden: vec![32, 32],
-            max_kl: 0.05,
-            gamma: 0.99,
-            lambda: 0.97,
-            log_std: 0.0,
-            seed,
-        }
-    }
-
-    pub fn iterations(&self) -> usize {
-        self.steps.div_ceil(self.batch)
-    }
-
-    fn schedule(&self) -> Result<Schedule> {
-        Ok(match self.task {
-            None => Schedule::Sampled(envs::suite::training(self.env)),
-            Some(id) => {
-                let task = Task::builtin(id).with_context(|| format!("task {id}: not a test task (a)–(m)"))?;
-                if task.env != self.env {
-                    bail!("task ({id}) is a {} task, not {}", task.env, self.env);
-                }
-                task.schedule
+/// Where a run's policy trains: a test task's perturbations, or the training distribution.
+fn schedule(cfg: &PolicySpec) -> Result<Schedule> {
+    Ok(match cfg.task {
+        None => Schedule::Sampled(envs::suite::training(cfg.env)),
+        Some(id) => {
+            let task = Task::builtin(id).with_context(|| format!("task {id}: not a test task (a)–(m)"))?;
+            if task.env != cfg.env {
+                bail!("task ({id}) is a {} task, not {}", task.env, cfg.env);
             }
-        })
-    }
+            task.schedule
+        }
+    })
 }
 
 /// A line of `train.jsonl`: one TRPO iteration.
@@ -88,7 +47,7 @@ pub struct PolicyLine {
 }
 
 /// Trains `cfg` into `dir`, resuming from its checkpoint; returns the learning curve.
-pub fn train_policy(cfg: &PolicyRunConfig, dir: &Path, bars: &dyn Bars) -> Result<Vec<PolicyLine>> {
+pub fn train_policy(cfg: &PolicySpec, dir: &Path, bars: &dyn Bars) -> Result<Vec<PolicyLine>> {
     if cfg.batch < cfg.horizon || cfg.steps == 0 {
         bail!(
             "rl train: a batch of {} steps is less than one episode of {}, or no steps",
@@ -96,11 +55,11 @@ pub fn train_policy(cfg: &PolicyRunConfig, dir: &Path, bars: &dyn Bars) -> Resul
             cfg.horizon
         );
     }
-    let schedule = cfg.schedule()?;
+    let schedule = schedule(cfg)?;
     let saved = dir.join("config.toml");
     let text = toml::to_string(cfg)?;
     if saved.exists() {
-        let before: PolicyRunConfig =
+        let before: PolicySpec =
             toml::from_str(&std::fs::read_to_string(&saved)?).with_context(|| format!("{}", saved.display()))?;
         if &before != cfg {
             bail!("{} holds a run of another config; give another --out", dir.display());
@@ -155,12 +114,14 @@ pub fn train_policy(cfg: &PolicyRunConfig, dir: &Path, bars: &dyn Bars) -> Resul
         let mut rng = StdRng::seed_from_u64((cfg.seed + 1) << 32 | iteration as u64);
         let first_episode = (cfg.seed << 32) + (iteration * cfg.batch.div_ceil(cfg.horizon)) as u64;
         let mut env = Mujoco::new(cfg.env, schedule.clone(), cfg.horizon, first_episode)?;
-        let episodes = sample(&mut env, &policy, &params, cfg.batch, &mut rng)?;
+        // The last iteration takes what is left of the budget (at least one episode).
+        let batch = cfg.batch.min(cfg.steps - iteration * cfg.batch).max(cfg.horizon);
+        let episodes = sample(&mut env, &policy, &params, batch, &mut rng)?;
         let s = samples(&episodes, cfg.gamma, cfg.lambda)?;
         let (next, report) = trpo_step(&policy, &params, &s, &trpo)?;
         let line = PolicyLine {
             iteration,
-            steps: (iteration + 1) * episodes.len() * cfg.horizon,
+            steps: lines.last().map_or(0, |l: &PolicyLine| l.steps) + episodes.len() * cfg.horizon,
             mean_return: mean_return(&episodes),
             kl: report.kl,
             backtracks: report.backtracks,
@@ -178,6 +139,31 @@ pub fn train_policy(cfg: &PolicyRunConfig, dir: &Path, bars: &dyn Bars) -> Resul
     }
     bars.finish();
     Ok(lines)
+}
+
+/// `limber eval`'s trainer of the model-free rows' policies: [`train_policy`] into the eval's
+/// `models/` folder, then the policy's mean actions.
+pub struct Trpo;
+
+impl PolicyTrainer for Trpo {
+    fn train(&self, spec: &PolicySpec, dir: &Path) -> Result<Policy, EvalError> {
+        let failed = |e: anyhow::Error| EvalError::Spec(format!("policy {}: {e:#}", dir.display()));
+        train_policy(spec, dir, &crate::progress::Quiet).map_err(failed)?;
+        let saved =
+            GaussianMlp::load(&dir.join("policy.safetensors"), &spec.env.to_string()).map_err(|e| failed(e.into()))?;
+        Ok(Box::new(move |obs: &[f64]| {
+            saved.policy.mean_action(&saved.params, obs)
+        }))
+    }
+
+    fn trained(&self, spec: &PolicySpec, dir: &Path) -> bool {
+        let same = std::fs::read_to_string(dir.join("config.toml"))
+            .ok()
+            .and_then(|t| toml::from_str::<PolicySpec>(&t).ok())
+            .is_some_and(|s| &s == spec);
+        same && GaussianMlp::load(&dir.join("policy.safetensors"), &spec.env.to_string())
+            .is_ok_and(|s| s.iterations >= spec.iterations())
+    }
 }
 
 #[cfg(test)]
@@ -198,12 +184,12 @@ mod tests {
         fn finish(&self) {}
     }
 
-    fn small(task: Option<char>) -> PolicyRunConfig {
-        PolicyRunConfig {
+    fn small(task: Option<char>) -> PolicySpec {
+        PolicySpec {
             batch: 400,
             horizon: 200,
             hidden: vec![8],
-            ..PolicyRunConfig::thesis(EnvKind::Cheetah, task, 1200, 3)
+            ..PolicySpec::thesis(envs::EnvKind::Cheetah, task, 1200, 3)
         }
     }
 
@@ -248,9 +234,9 @@ mod tests {
     }
 
     #[test]
-    fn bad_runs_are_refused_naming_what() {
+    fn bad_runs_are_refused_naming_what_and_a_budget_is_kept() {
         let dir = folder("bad");
-        let short = PolicyRunConfig {
+        let short = PolicySpec {
             batch: 100,
             ..small(None)
         };
@@ -262,7 +248,7 @@ mod tests {
         let e = train_policy(&small(Some('h')), &dir, &Quiet).unwrap_err().to_string();
         assert!(e.contains("task (h) is a ant task, not cheetah"), "{e}");
         train_policy(
-            &PolicyRunConfig {
+            &PolicySpec {
                 steps: 400,
                 ..small(None)
             },

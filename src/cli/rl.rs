@@ -2,10 +2,11 @@
 
 use super::progress::bars;
 use super::{at_least_one, parse_env};
+use adapt::eval::PolicySpec;
 use anyhow::Result;
 use clap::Subcommand;
 use envs::EnvKind;
-use runlib::policy_run::{train_policy, PolicyRunConfig};
+use runlib::policy_run::train_policy;
 use std::path::PathBuf;
 
 #[derive(Subcommand)]
@@ -18,7 +19,7 @@ pub enum Rl {
         /// A test task's letter to train on (the MF oracle); default: the env's training distribution.
         #[arg(long)]
         task: Option<char>,
-        /// Environment steps in all (whole iterations).
+        /// Environment steps in all (the last iteration takes what is left, in whole episodes).
         #[arg(long, value_parser = at_least_one, default_value = "150000")]
         steps: usize,
         /// Environment steps per iteration.
@@ -44,9 +45,9 @@ pub fn run(command: Rl) -> Result<()> {
             out,
             quiet,
         } => {
-            let cfg = PolicyRunConfig {
+            let cfg = PolicySpec {
                 batch,
-                ..PolicyRunConfig::thesis(env, task, steps, seed)
+                ..PolicySpec::thesis(env, task, steps, seed)
             };
             let curve = train_policy(&cfg, &out, &*bars(quiet))?;
             if let Some(last) = curve.last() {

@@ -3,6 +3,7 @@
 //! [`RolloutKey`] — exactly what determines the rollout — so a renamed Rust type or a changed
 //! `Debug` format invalidates nothing, while any value that changes the rollout does.
 
+use super::policy::{policy_spec, PolicySpec};
 use super::spec::{model_config, EvalError, EvalTask, Method};
 use crate::closed_loop::LoopConfig;
 use crate::config::{Config, Document, Overrides, RuleConfig, RuleKind};
@@ -29,6 +30,9 @@ pub struct RolloutKey {
     /// The update rule as the rollout adapts with it (none: the true model).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rule: Option<RuleConfig>,
+    /// The policy a model-free method runs (none: every other method).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub policy: Option<PolicySpec>,
     /// The closed loop's settings.
     pub run: LoopConfig,
 }
@@ -50,7 +54,7 @@ pub(super) fn rollout_key(
     task: &EvalTask,
     run: LoopConfig,
 ) -> Result<RolloutKey, EvalError> {
-    let model = match doc {
+    let mut model = match doc {
         Some((doc, overrides)) => model_config(doc, overrides, method, task)?,
         None if !method.trains() => None,
         None => {
@@ -60,6 +64,14 @@ pub(super) fn rollout_key(
             )))
         }
     };
+    // A policy depends on its own training, not on a dynamics model's or a rule.
+    let policy = match (&model, method.is_policy()) {
+        (Some(config), true) => Some(policy_spec(method, task, config)?),
+        _ => None,
+    };
+    if policy.is_some() {
+        model = None;
+    }
     let rule = model.as_ref().map(|m| {
         let mut rule = m.test_rule(&m.rule);
         if method == Method::MbDe {
@@ -76,8 +88,9 @@ pub(super) fn rollout_key(
             precision: Precision::F32,
             ..run
         },
-        // Random actions depend on the task, the length and the seed alone.
-        Method::Random => LoopConfig {
+        // Random actions depend on the task, the length and the seed alone; a policy's, on
+        // the policy too.
+        Method::Random | Method::Mf | Method::MfOracle => LoopConfig {
             candidates: 0,
             horizon: 0,
             window: 0,
@@ -96,6 +109,7 @@ pub(super) fn rollout_key(
         mjcf: task.task.mjcf.clone(),
         model: model.map(|m| m.without_test_adaptation()),
         rule,
+        policy,
         run,
     })
 }

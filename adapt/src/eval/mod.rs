@@ -10,6 +10,7 @@ mod cache;
 mod cells;
 mod legacy;
 mod plan;
+mod policy;
 mod spec;
 mod table;
 
@@ -17,6 +18,7 @@ pub use cache::{Outcome, RolloutKey};
 pub use cells::{aggregate, Aggregate, Cell, Probability};
 pub use legacy::migrate;
 pub use plan::{ModelJob, Plan, RolloutJob};
+pub use policy::{Policy, PolicySpec, PolicyTrainer, MF_ORACLE_STEPS};
 pub use spec::{label, EvalError, EvalSpec, EvalTask, Method};
 pub use table::{error_markdown, markdown, score_markdown};
 
@@ -25,17 +27,47 @@ use rayon::prelude::*;
 
 /// Runs the comparison here; `progress(message)` is called as models are trained and rollouts
 /// finish. Models train in order (training itself is parallel inside), and only those that a
-/// missing rollout needs: a table whose rollouts are all cached is rebuilt without any.
+/// missing rollout needs: a table whose rollouts are all cached is rebuilt without any. The
+/// model-free rows need `policies` to train their policies.
 pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<Cell>, EvalError> {
+    evaluate_with(spec, progress, None)
+}
+
+/// [`evaluate`], with what trains the model-free rows' policies.
+pub fn evaluate_with(
+    spec: &EvalSpec,
+    progress: &(dyn Fn(&str) + Sync),
+    policies: Option<&dyn PolicyTrainer>,
+) -> Result<Vec<Cell>, EvalError> {
     let plan = spec.plan()?;
     // Learned models plan in the config's arithmetic; MPC on the true model simulates in f64.
-    for job in plan.missing().iter().filter(|j| j.model.is_some()) {
+    for job in plan
+        .missing()
+        .iter()
+        .filter(|j| j.model.is_some() && !j.method.is_policy())
+    {
         plan.config(job.task).check_hardware(spec.document.source())?;
     }
     let mut models: Vec<(String, Learner)> = vec![];
+    let mut trained_policies: Vec<(String, Policy)> = vec![];
     let mut waiting: Vec<String> = vec![];
     for job in plan.models()? {
         let dir = plan.model_dir(&job.name);
+        if let Some(policy) = &job.policy {
+            let trainer = policies.ok_or_else(|| {
+                EvalError::Spec(format!(
+                    "model {} is a policy and nothing here trains policies",
+                    job.name
+                ))
+            })?;
+            if spec.trained_only && !trainer.trained(policy, &dir) {
+                waiting.push(job.name);
+                continue;
+            }
+            progress(&format!("policy {}", job.name));
+            trained_policies.push((job.name, trainer.train(policy, &dir)?));
+            continue;
+        }
         if spec.trained_only && !job.trained(&dir) {
             waiting.push(job.name);
             continue;
@@ -45,14 +77,22 @@ pub fn evaluate(spec: &EvalSpec, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec
         models.push((job.name, learner));
     }
     let learner = |name: &String| models.iter().find(|(n, _)| n == name).map(|(_, l)| l);
+    let policy = |name: &String| trained_policies.iter().find(|(n, _)| n == name).map(|(_, p)| p);
     let runnable: Vec<&RolloutJob> = plan
         .missing()
         .into_iter()
-        .filter(|j| j.model.as_ref().is_none_or(|m| learner(m).is_some()))
+        .filter(|j| {
+            j.model
+                .as_ref()
+                .is_none_or(|m| learner(m).is_some() || policy(m).is_some())
+        })
         .collect();
     let left = plan.missing().len() - runnable.len();
     runnable.par_iter().try_for_each(|job| -> Result<(), EvalError> {
-        let text = plan.run_rollout(job, job.model.as_ref().and_then(learner))?;
+        let text = match job.model.as_ref().and_then(policy) {
+            Some(p) => plan.run_policy_rollout(job, p)?,
+            None => plan.run_rollout(job, job.model.as_ref().and_then(learner))?,
+        };
         progress(&plan.store(job, &text)?);
         Ok(())
     })?;

@@ -2,6 +2,7 @@
 //! seed, and an oracle per task) and the rollouts to run, each with its cache file and key.
 
 use super::cache::{self, rollout_key, Outcome, RolloutKey};
+use super::policy::{policy_spec, Policy, PolicySpec};
 use super::spec::{model_config, EvalError, EvalSpec, Method};
 use crate::closed_loop::{random_path, run, Controller, LoopConfig};
 use crate::config::{Config, ConfigError, Overrides};
@@ -16,12 +17,20 @@ use std::path::{Path, PathBuf};
 pub struct ModelJob {
     pub name: String,
     pub config: Config,
+    /// A model-free method's policy (trained by a [`PolicyTrainer`]) instead of a dynamics model.
+    pub policy: Option<PolicySpec>,
 }
 
 impl ModelJob {
     /// Trains the model into `dir` (or loads it, when `dir` holds a finished run of the same
     /// config; a killed training resumes).
     pub fn run(&self, dir: &Path) -> Result<Learner, EvalError> {
+        if self.policy.is_some() {
+            return Err(EvalError::Spec(format!(
+                "model {} is a policy: `limber eval` trains it (not `python -m limber.ray eval` yet)",
+                self.name
+            )));
+        }
         if !self.same_config(dir) {
             let _ = std::fs::remove_dir_all(dir);
         }
@@ -30,7 +39,9 @@ impl ModelJob {
 
     /// Whether `dir` holds this model, finished (e.g. trained apart with `limber train --out`).
     pub fn trained(&self, dir: &Path) -> bool {
-        self.same_config(dir) && iterations_done(dir).is_some_and(|n| n >= self.config.train.iterations)
+        self.policy.is_none()
+            && self.same_config(dir)
+            && iterations_done(dir).is_some_and(|n| n >= self.config.train.iterations)
     }
 
     /// Whether the run in `dir` trains with this model's config: the values a model was trained
@@ -171,13 +182,18 @@ impl Plan<'_> {
     fn model_job(&self, t: usize, method: Method, train_seed: Option<u64>) -> Result<Option<ModelJob>, EvalError> {
         let task = &self.spec.tasks[t];
         let config = model_config(&self.spec.document, &self.overrides(train_seed), method, task)?;
-        Ok(config.map(|config| {
-            let name = match method {
-                Method::MbOracle => format!("oracle-{}-s{}", task.id, config.seed),
-                _ => format!("{}-{}-s{}", task.task.env, config.rule.kind, config.seed),
-            };
-            ModelJob { name, config }
-        }))
+        let Some(config) = config else { return Ok(None) };
+        let name = match method {
+            Method::MbOracle => format!("oracle-{}-s{}", task.id, config.seed),
+            Method::Mf => format!("mf-{}-s{}", task.task.env, config.seed),
+            Method::MfOracle => format!("mf-oracle-{}-s{}", task.id, config.seed),
+            _ => format!("{}-{}-s{}", task.task.env, config.rule.kind, config.seed),
+        };
+        let policy = match method.is_policy() {
+            true => Some(policy_spec(method, task, &config)?),
+            false => None,
+        };
+        Ok(Some(ModelJob { name, config, policy }))
     }
 
     fn rollout_job(
@@ -262,11 +278,38 @@ impl Plan<'_> {
         self.spec.dir.join("models").join(name)
     }
 
+    /// Runs one rollout of a model-free method with its `policy` (mean actions, no planning) and
+    /// returns what its cache file holds, to be stored with [`Plan::store`].
+    pub fn run_policy_rollout(&self, job: &RolloutJob, policy: &Policy) -> Result<String, EvalError> {
+        let key = &job.key;
+        let mut env = self.spec.tasks[job.task].task.env()?;
+        let mut obs = env.reset(key.run.seed)?;
+        let mut total_return = 0.0;
+        for _ in 0..key.run.steps {
+            let step = env.step(&policy(&obs))?;
+            total_return += step.reward;
+            obs = step.obs;
+        }
+        let o = Outcome {
+            total_return,
+            pre: None,
+            post: None,
+            ran_on: Some(Machine::this()),
+        };
+        Ok(cache::file_text(key, &o))
+    }
+
     /// Runs one rollout (with `learner`, the job's model, if it has one) and returns what its
     /// cache file holds, to be stored with [`Plan::store`].
     pub fn run_rollout(&self, job: &RolloutJob, learner: Option<&Learner>) -> Result<String, EvalError> {
         // The rollout runs from its key: what determines it is what it is cached under.
         let key = &job.key;
+        if job.method.is_policy() {
+            return Err(EvalError::Spec(format!(
+                "a rollout of {} runs its policy (Plan::run_policy_rollout)",
+                job.method.name()
+            )));
+        }
         let mut env = self.spec.tasks[job.task].task.env()?;
         let o = if job.method == Method::Random {
             let (_, total_return) = random_path(&mut env, key.run.steps, key.run.seed)?;

@@ -22,12 +22,25 @@ pub enum Method {
     TrueModel,
     /// Uniformly random actions: the normalized score's 0.
     Random,
+    /// Model-free: TRPO on the training distribution with the model-based methods' data.
+    Mf,
+    /// TRPO on the test task itself, with far more data ([`MF_ORACLE_STEPS`]).
+    ///
+    /// [`MF_ORACLE_STEPS`]: super::policy::MF_ORACLE_STEPS
+    MfOracle,
 }
 
 impl Method {
     /// Whether its rollouts need a trained model (and so one per training seed).
     pub fn trains(self) -> bool {
         !matches!(self, Method::TrueModel | Method::Random)
+    }
+
+    /// Whether its model is a policy (trained by a [`PolicyTrainer`]), not a dynamics model.
+    ///
+    /// [`PolicyTrainer`]: super::policy::PolicyTrainer
+    pub fn is_policy(self) -> bool {
+        matches!(self, Method::Mf | Method::MfOracle)
     }
 }
 
@@ -39,6 +52,8 @@ names::named!(Method, "method", {
     MbOracle => "mb-oracle",
     TrueModel => "true-model",
     Random => "random",
+    Mf => "mf",
+    MfOracle => "mf-oracle",
 });
 
 #[derive(Debug, thiserror::Error)]
@@ -133,7 +148,13 @@ pub struct EvalSpec {
 
 pub(super) fn rule_of(method: Method) -> RuleKind {
     match method {
-        Method::Mb | Method::MbDe | Method::MbOracle | Method::TrueModel | Method::Random => RuleKind::Mb,
+        Method::Mb
+        | Method::MbDe
+        | Method::MbOracle
+        | Method::TrueModel
+        | Method::Random
+        | Method::Mf
+        | Method::MfOracle => RuleKind::Mb,
         Method::Gbac => RuleKind::Gbac,
         Method::Rbac => RuleKind::Rbac,
     }
