@@ -682,9 +682,29 @@ fn the_model_free_row_trains_its_policies_at_the_models_budget_and_caches_its_ro
         .find(|c| c["method"] == "mf")
         .unwrap();
     assert_eq!(mf["train_runs"].as_u64(), Some(2));
-    // Run again: every rollout is cached, no policy trains.
+    // Run again: every rollout is cached, no policy trains; --status says the policies are trained.
     let (ok, _, err) = eval();
     assert!(ok && !err.contains("policy mf-"), "{err}");
+    let (ok, out, err) = limber(&[
+        "eval",
+        "--config",
+        config,
+        "--tasks",
+        "k",
+        "--methods",
+        "mf",
+        "--seeds",
+        "2",
+        "--train-seeds",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+        "--status",
+    ]);
+    assert!(
+        ok && out.contains("model mf-arm-s1: trained") && out.contains("rollouts mf: 4 of 4 cached"),
+        "{out}{err}"
+    );
     // An MF oracle trains on a thesis task by letter: a user's task is refused, naming it.
     let task = dir.join("my-task.toml");
     let training = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/tasks/arm-training.toml");

@@ -75,7 +75,11 @@ pub fn status(spec: &adapt::eval::EvalSpec) -> Result<String> {
     for name in plan.model_names() {
         let job = plan.model(name)?.expect("a model of the plan");
         let dir = plan.model_dir(name);
-        let state = match (job.trained(&dir), adapt::train::iterations_done(&dir)) {
+        let trained = match &job.policy {
+            Some(policy) => adapt::eval::PolicyTrainer::trained(&crate::policy_run::Trpo, policy, &dir),
+            None => job.trained(&dir),
+        };
+        let state = match (trained, adapt::train::iterations_done(&dir)) {
             (true, _) => "trained".to_string(),
             (false, Some(n)) if dir.join("config.toml").exists() => {
                 format!("{n} of {} iterations (or another config)", job.config.train.iterations)
