@@ -3,6 +3,7 @@
 //! benchmark workloads of `limber bench` and the criterion benches.
 
 pub mod bench;
+pub mod curve;
 pub mod eval;
 pub mod eval_charts;
 pub mod imitation;

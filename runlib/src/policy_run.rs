@@ -16,7 +16,6 @@ use rl::policy::GaussianMlp;
 use rl::trpo::{trpo_step, TrpoConfig};
 use rl::Env;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
@@ -79,28 +78,7 @@ pub fn train_policy(cfg: &PolicySpec, dir: &Path, bars: &dyn Bars) -> Result<Vec
         }
         false => (policy.init(&mut StdRng::seed_from_u64(cfg.seed), cfg.log_std), 0),
     };
-    let mut lines: Vec<PolicyLine> = match curve.exists() {
-        true => std::fs::read_to_string(&curve)?
-            .lines()
-            .take(done)
-            .map(|l| serde_json::from_str(l).with_context(|| format!("{}", curve.display())))
-            .collect::<Result<_>>()?,
-        false => vec![],
-    };
-    if lines.len() != done {
-        bail!(
-            "{}: {} lines, the checkpoint has {done} iterations",
-            curve.display(),
-            lines.len()
-        );
-    }
-    std::fs::write(
-        &curve,
-        lines
-            .iter()
-            .map(|l| serde_json::to_string(l).unwrap() + "\n")
-            .collect::<String>(),
-    )?;
+    let mut lines: Vec<PolicyLine> = crate::curve::resume(&curve, done)?;
     let trpo = TrpoConfig {
         max_kl: cfg.max_kl,
         ..TrpoConfig::default()
@@ -127,8 +105,7 @@ pub fn train_policy(cfg: &PolicySpec, dir: &Path, bars: &dyn Bars) -> Result<Vec
             backtracks: report.backtracks,
             seconds: clock.elapsed().as_secs_f64(),
         };
-        let mut f = std::fs::OpenOptions::new().append(true).open(&curve)?;
-        writeln!(f, "{}", serde_json::to_string(&line)?)?;
+        crate::curve::append(&curve, &line)?;
         params = next;
         let tmp = last.with_extension("tmp");
         policy.save(&params, &name, iteration + 1, &tmp)?;
@@ -169,20 +146,7 @@ impl PolicyTrainer for Trpo {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::progress::Quiet;
-
-    /// Stops a run after `at` iterations, as a kill would.
-    struct KillAt(u64);
-
-    impl Bars for KillAt {
-        fn start(&self, _: u64, _: &str) {}
-        fn set_message(&self, _: &str) {}
-        fn set_length(&self, _: u64) {}
-        fn set_position(&self, position: u64) {
-            assert!(position < self.0, "killed");
-        }
-        fn finish(&self) {}
-    }
+    use crate::progress::{KillAt, Quiet};
 
     fn small(task: Option<char>) -> PolicySpec {
         PolicySpec {

@@ -29,3 +29,18 @@ impl Bars for Quiet {
     fn set_position(&self, _: u64) {}
     fn finish(&self) {}
 }
+
+/// Stops a run after `at` units (a panic, as a kill would), for tests of resuming.
+#[cfg(test)]
+pub(crate) struct KillAt(pub u64);
+
+#[cfg(test)]
+impl Bars for KillAt {
+    fn start(&self, _: u64, _: &str) {}
+    fn set_message(&self, _: &str) {}
+    fn set_length(&self, _: u64) {}
+    fn set_position(&self, position: u64) {
+        assert!(position < self.0, "killed");
+    }
+    fn finish(&self) {}
+}

@@ -20,7 +20,6 @@ use rl::policy::{Activation, GaussianMlp};
 use rl::trpo::TrpoConfig;
 use rl::{Env, RlError};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -346,25 +345,7 @@ impl Study {
             }
             false => (self.init(&policy, seed), 0),
         };
-        // The curve holds exactly the iterations of the checkpoint (a line written before a kill
-        // is dropped and its iteration redone).
-        let mut lines: Vec<Line> = match curve.exists() {
-            true => std::fs::read_to_string(&curve)?
-                .lines()
-                .take(done)
-                .map(|l| serde_json::from_str(l).with_context(|| format!("{}", curve.display())))
-                .collect::<Result<_>>()?,
-            false => vec![],
-        };
-        if lines.len() != done {
-            bail!(
-                "{}: {} lines, the checkpoint has {done} iterations",
-                curve.display(),
-                lines.len()
-            );
-        }
-        let rewrite: String = lines.iter().map(|l| serde_json::to_string(l).unwrap() + "\n").collect();
-        std::fs::write(&curve, rewrite)?;
+        let mut lines: Vec<Line> = crate::curve::resume(&curve, done)?;
         let score = |l: &Line| l.report.post_return.unwrap_or(l.report.pre_return);
         let mut best_score = lines.iter().map(score).fold(f64::NEG_INFINITY, f64::max);
         let cfg = self.maml_config();
@@ -391,8 +372,7 @@ impl Study {
                 best_score = score(&line);
                 save(&policy, &params, self.env(), iteration, &best)?;
             }
-            let mut f = std::fs::OpenOptions::new().append(true).open(&curve)?;
-            writeln!(f, "{}", serde_json::to_string(&line)?)?;
+            crate::curve::append(&curve, &line)?;
             params = next;
             save(&policy, &params, self.env(), iteration + 1, &last)?;
             bars.set_message(&format!(

@@ -1,6 +1,5 @@
 use super::*;
-use crate::progress::Bars;
-use crate::progress::Quiet;
+use crate::progress::{KillAt, Quiet};
 
 const SMALL: &str = r#"
 domain = "nav"
@@ -27,19 +26,6 @@ baseline_lrs = [0.01, 0.1]
 validation_tasks = 2
 validation_seed = 5
 "#;
-
-/// Stops a run after `at` iterations, as a kill would.
-struct KillAt(u64);
-
-impl Bars for KillAt {
-    fn start(&self, _: u64, _: &str) {}
-    fn set_message(&self, _: &str) {}
-    fn set_length(&self, _: u64) {}
-    fn set_position(&self, position: u64) {
-        assert!(position < self.0, "killed");
-    }
-    fn finish(&self) {}
-}
 
 fn folder(name: &str) -> (PathBuf, PathBuf) {
     let dir = std::env::temp_dir().join(format!("limber-meta-rl-{name}-{}", std::process::id()));
