@@ -158,19 +158,25 @@ pub fn pages(data_dir: &Path, generated: &str) -> Result<Vec<(String, String)>> 
     );
     let mut pages = vec![];
     for run in &data.runs {
-        let study =
-            open_committed(&run.config, &run.out).with_context(|| format!("{}: {}", path.display(), run.title))?;
-        let results = read_results(&study)?;
-        let summary = summary(&results);
-        let expected = study.config.train_seeds * study.config.methods.len();
-        let done: Vec<&Curves> = results.iter().flat_map(|(_, s)| s.iter().flatten()).collect();
-        md += &format!(
+        let command = format!(
             "\n## {}\n\n{}\n\n```sh\nlimber meta-rl --config {} --out {}\n```\n\n",
             run.title,
             run.about,
             run.config.display(),
             run.out.display()
         );
+        if !run.out.join("config.toml").exists() {
+            md += &command;
+            md += "Not run yet.\n";
+            continue;
+        }
+        let study =
+            open_committed(&run.config, &run.out).with_context(|| format!("{}: {}", path.display(), run.title))?;
+        let results = read_results(&study)?;
+        let summary = summary(&results);
+        let expected = study.config.train_seeds * study.config.methods.len();
+        let done: Vec<&Curves> = results.iter().flat_map(|(_, s)| s.iter().flatten()).collect();
+        md += &command;
         if done.len() < expected {
             md += &format!("In progress: {} of {expected} models evaluated.\n\n", done.len());
         }
