@@ -159,7 +159,7 @@ pub fn history(dir: &Path) -> Result<Vec<IterationReport>, TrainError> {
 pub const RAN_ON: &str = "ran_on.jsonl";
 
 /// Appends this machine and build, from iteration `start` on, to the run folder's [`RAN_ON`].
-fn record_machine(dir: &Path, start: usize) -> Result<(), TrainError> {
+pub fn record_machine(dir: &Path, start: usize) -> Result<(), TrainError> {
     use std::io::Write;
     let line = serde_json::json!({ "from_iteration": start, "ran_on": crate::machine::Machine::this() });
     let path = dir.join(RAN_ON);

@@ -84,6 +84,9 @@ pub fn train_policy(cfg: &PolicySpec, dir: &Path, bars: &dyn Bars) -> Result<Vec
         ..TrpoConfig::default()
     };
     let total = cfg.iterations();
+    if done < total {
+        adapt::train::record_machine(dir, done)?;
+    }
     bars.start(total as u64, &format!("TRPO on {name}"));
     bars.set_position(done as u64);
     for iteration in done..total {
