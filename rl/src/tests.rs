@@ -1,4 +1,6 @@
-use crate::batch::{cholesky_solve, discounted_returns, sample, samples, Episode, LinearBaseline};
+use crate::batch::{
+    cholesky_solve, discounted_returns, mean_return, sample, samples, Episode, LinearBaseline, Samples,
+};
 use crate::nav::{Nav, HORIZON};
 use crate::policy::GaussianMlp;
 use crate::trpo::{conjugate_gradient, flatten, trpo_step, unflatten, Fisher, TrpoConfig};
@@ -125,26 +127,37 @@ fn bad_batches_are_refused_naming_what_and_where() {
     assert_eq!(e, "reward: not finite at step 7 of episode 1");
 }
 
-#[test]
-fn trpo_learns_to_reach_a_goal_within_its_kl_steps() {
+/// 15 updates of a 32 × 32 policy on one navigation goal, each on 2,000 fresh samples with
+/// GAE(0.99, `lambda`); the mean return of each batch.
+fn learn_a_goal(
+    lambda: f64,
+    mut update: impl FnMut(&GaussianMlp, &[Var<f64>], &Samples, &mut StdRng) -> Vec<Var<f64>>,
+) -> Vec<f64> {
     let mut rng = StdRng::seed_from_u64(3);
     let mut env = Nav::new([0.3, -0.2]);
     let policy = GaussianMlp::new(env.obs_dim(), &[32, 32], env.act_dim());
     let mut params = policy.init(&mut rng, -1.0);
-    let cfg = TrpoConfig {
-        max_kl: 0.05,
-        ..TrpoConfig::default()
-    };
-    let mean_return = |eps: &[Episode]| eps.iter().map(Episode::total_reward).sum::<f64>() / eps.len() as f64;
     let mut curve = vec![];
     for _ in 0..15 {
         let episodes = sample(&mut env, &policy, &params, 2000, &mut rng).unwrap();
         curve.push(mean_return(&episodes));
-        let s = samples(&episodes, 0.99, 0.97).unwrap();
-        let (next, report) = trpo_step(&policy, &params, &s, &cfg).unwrap();
-        assert!(report.kl <= cfg.max_kl && report.surrogate_gain >= 0.0, "{report:?}");
-        params = next;
+        let s = samples(&episodes, 0.99, lambda).unwrap();
+        params = update(&policy, &params, &s, &mut rng);
     }
+    curve
+}
+
+#[test]
+fn trpo_learns_to_reach_a_goal_within_its_kl_steps() {
+    let cfg = TrpoConfig {
+        max_kl: 0.05,
+        ..TrpoConfig::default()
+    };
+    let curve = learn_a_goal(0.97, |policy, params, s, _| {
+        let (next, report) = trpo_step(policy, params, s, &cfg).unwrap();
+        assert!(report.kl <= cfg.max_kl && report.surrogate_gain >= 0.0, "{report:?}");
+        next
+    });
     let (first, last) = (curve[0], *curve.last().unwrap());
     // Standing still costs 100 · 0.13 = 13; reaching the goal in 4 steps and staying, about 1.
     assert!(last > first + 3.0 && last > -6.0, "returns {curve:?}");
@@ -153,30 +166,21 @@ fn trpo_learns_to_reach_a_goal_within_its_kl_steps() {
 #[test]
 fn ppo_learns_to_reach_a_goal_and_its_clip_binds() {
     use crate::ppo::{clipped_surrogate, ppo_update, PpoConfig};
-    let mut rng = StdRng::seed_from_u64(3);
-    let mut env = Nav::new([0.3, -0.2]);
-    let policy = GaussianMlp::new(env.obs_dim(), &[32, 32], env.act_dim());
-    let mut params = policy.init(&mut rng, -1.0);
     let cfg = PpoConfig {
         lr: 3e-3,
         ..PpoConfig::default()
     };
     let mut adam = dynamics::optim::Adam::new(cfg.lr);
-    let mean_return = |eps: &[Episode]| eps.iter().map(Episode::total_reward).sum::<f64>() / eps.len() as f64;
-    let mut curve = vec![];
-    for _ in 0..15 {
-        let episodes = sample(&mut env, &policy, &params, 2000, &mut rng).unwrap();
-        curve.push(mean_return(&episodes));
-        let s = samples(&episodes, 0.99, 0.95).unwrap();
-        let old = policy.log_prob(&params, &s.obs, &s.actions).detach();
+    let curve = learn_a_goal(0.95, |policy, params, s, rng| {
+        let old = policy.log_prob(params, &s.obs, &s.actions).detach();
         // At the sampling policy the ratio is 1: nothing is clipped and the surrogate is mean(A) = 0.
-        let (at_start, binds) = clipped_surrogate(&policy, &params, &s, &old, cfg.clip);
+        let (at_start, binds) = clipped_surrogate(policy, params, s, &old, cfg.clip);
         assert!(at_start.item().abs() < 1e-9 && binds == 0.0);
-        let (next, report) = ppo_update(&policy, &params, &s, &cfg, &mut adam, &mut rng).unwrap();
+        let (next, report) = ppo_update(policy, params, s, &cfg, &mut adam, rng).unwrap();
         // Ten epochs move the policy, and the clip is what holds some ratios back.
         assert!(report.kl > 0.0 && report.clipped > 0.0, "{report:?}");
-        params = next;
-    }
+        next
+    });
     let (first, last) = (curve[0], *curve.last().unwrap());
     assert!(last > first + 3.0 && last > -6.0, "returns {curve:?}");
 }

@@ -345,7 +345,7 @@ impl Study {
             }
             false => (self.init(&policy, seed), 0),
         };
-        let mut lines: Vec<Line> = crate::curve::resume(&curve, done)?;
+        let lines: Vec<Line> = crate::curve::resume(&curve, done)?;
         let score = |l: &Line| l.report.post_return.unwrap_or(l.report.pre_return);
         let mut best_score = lines.iter().map(score).fold(f64::NEG_INFINITY, f64::max);
         let cfg = self.maml_config();
@@ -384,7 +384,6 @@ impl Study {
                     .map(|r| format!(" → {r:.1} after its step"))
                     .unwrap_or_default()
             ));
-            lines.push(line);
             bars.set_position(iteration as u64 + 1);
         }
         bars.finish();
