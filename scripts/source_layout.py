@@ -13,7 +13,7 @@ import os
 import re
 import sys
 
-CRATES = ["names", "stats", "dynamics", "envs", "mpc", "adapt", "imitate", "rl", "memory", "runlib", "python", "."]
+CRATES = ["names", "stats", "dynamics", "envs", "mpc", "adapt", "imitate", "rl", "memory", "fewshot", "runlib", "python", "."]
 MAX_LINES = 600
 # The autodiff tape's values and operations are one concept split in two files; imitate's eval
 # runs the trained policy while training evaluates on the way.

@@ -33,6 +33,10 @@ enum Command {
     Rl(cli::rl::Rl),
     /// MAML for RL against pretraining, random initialization and an oracle (2D navigation).
     MetaRl(cli::meta_rl::MetaRlArgs),
+    /// Few-shot classification on generated glyphs (or Omniglot): pixel nearest neighbour,
+    /// matching networks, the LRRE memory, MAML.
+    #[command(subcommand)]
+    Fewshot(cli::fewshot::Fewshot),
     /// Meta-train a model (Algorithm 6) into a run folder; --resume continues a killed run.
     Train(cli::train::TrainArgs),
     /// A closed-loop adaptive rollout (Algorithm 8) with its MCAP log, error plots and summary.
@@ -68,6 +72,7 @@ fn main() -> Result<()> {
         Command::Imitate(i) => cli::imitate::run(i),
         Command::MetaRl(a) => cli::meta_rl::run(a),
         Command::Rl(r) => cli::rl::run(r),
+        Command::Fewshot(f) => cli::fewshot::run(f),
         Command::Train(a) => cli::train::run(a),
         Command::Rollout(a) => cli::rollout::rollout(a),
         Command::Errors(a) => cli::rollout::errors(a),

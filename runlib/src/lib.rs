@@ -6,6 +6,7 @@ pub mod bench;
 pub mod curve;
 pub mod eval;
 pub mod eval_charts;
+pub mod fewshot;
 pub mod imitation;
 pub mod meta_rl;
 pub mod plots;

@@ -157,6 +157,7 @@ pub fn build() -> Result<Report> {
         ("imitation.md".into(), imitation()?),
     ];
     pages.extend(crate::meta_rl::page::pages(Path::new(DATA), GENERATED)?);
+    pages.push(("fewshot.md".into(), crate::fewshot::page(Path::new(DATA), GENERATED)?));
     pages.push(("speed.md".into(), speed()?));
     let readme_block = format!(
         "{BEGIN}\n{}\n{}\nEvery page: [docs/results/](docs/results/README.md) (`limber report` rebuilds them from `docs/data/` and the committed runs).\n{END}",
@@ -199,12 +200,13 @@ fn pages_table(registry: &Registry, from: &str) -> String {
         })
         .collect();
     format!(
-        "| page | what |\n|---|---|\n| [learned control]({}) | {} |\n| [ablations]({}) | what was tried on the way to `standard`, one row per change |\n| [meta-imitation]({}) | one-shot reaching from state and from pixels, MIL and its baselines |\n| [meta-RL]({}) | MAML for RL against pretraining, random initialization and an oracle |\n| [speed]({}) | the autodiff core and the planners against the JAX peers in `benches/peers/` |\n",
+        "| page | what |\n|---|---|\n| [learned control]({}) | {} |\n| [ablations]({}) | what was tried on the way to `standard`, one row per change |\n| [meta-imitation]({}) | one-shot reaching from state and from pixels, MIL and its baselines |\n| [meta-RL]({}) | MAML for RL against pretraining, random initialization and an oracle |\n| [few-shot]({}) | glyph classification: pixel nearest neighbour, matching networks, the LRRE memory, MAML |\n| [speed]({}) | the autodiff core and the planners against the JAX peers in `benches/peers/` |\n",
         at("learned-control.md"),
         evals.join("; "),
         at("ablations.md"),
         at("imitation.md"),
         at("meta-rl.md"),
+        at("fewshot.md"),
         at("speed.md")
     )
 }

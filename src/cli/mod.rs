@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod config;
 pub mod eval;
+pub mod fewshot;
 pub mod imitate;
 pub mod meta_rl;
 pub mod progress;
