@@ -4,6 +4,7 @@
 //! held-out tasks and writes `results/<method>-s<seed>.json`, one curve per task, which the
 //! results page (`limber report`) and its chart are built from ([`page`]).
 
+mod check;
 pub mod page;
 #[cfg(test)]
 mod tests;

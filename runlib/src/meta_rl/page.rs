@@ -133,6 +133,9 @@ pub fn chart_svg(summary: &[(Method, usize, Vec<Interval>)], title: &str) -> Res
 struct MetaRl {
     #[serde(rename = "run")]
     runs: Vec<MetaRlRun>,
+    /// Limber's TRPO against a well-kept implementation.
+    #[serde(default, rename = "check")]
+    checks: Vec<super::check::Check>,
 }
 
 /// One `limber meta-rl --config FILE --out FOLDER` experiment, and its chart's file name.
@@ -215,6 +218,11 @@ pub fn pages(data_dir: &Path, generated: &str) -> Result<Vec<(String, String)>> 
         machines.dedup();
         md += &format!("Ran on: {}.\n", machines.join("; "));
         pages.push((run.chart.clone(), chart_svg(&summary, &run.title)?));
+    }
+    for check in &data.checks {
+        let (section, chart) = check.section().with_context(|| format!("{}", path.display()))?;
+        md += &section;
+        pages.extend(chart);
     }
     pages.insert(0, ("meta-rl.md".to_string(), md));
     Ok(pages)
