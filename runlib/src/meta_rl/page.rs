@@ -48,6 +48,33 @@ pub fn markdown(summary: &[(Method, usize, Vec<Interval>)]) -> String {
     md
 }
 
+/// MAML's return minus `other`'s after each number of steps, paired: per training seed both
+/// adapt on the same held-out tasks, so the difference is taken per (seed, task) before the
+/// two-level bootstrap. `None` unless both have every seed the other has.
+pub fn paired_difference(results: &[(Method, Vec<Option<Curves>>)], other: Method) -> Option<Vec<Interval>> {
+    let seeds = |m: Method| results.iter().find(|(x, _)| *x == m).map(|(_, s)| s);
+    let pairs: Vec<(&Curves, &Curves)> = seeds(Method::Maml)?
+        .iter()
+        .zip(seeds(other)?)
+        .filter_map(|(a, b)| Some((a.as_ref()?, b.as_ref()?)))
+        .collect();
+    let steps = pairs.first()?.0.curves.first()?.len();
+    let paired = pairs
+        .iter()
+        .all(|(a, b)| a.curves.len() == b.curves.len() && b.curves.iter().all(|c| c.len() == steps));
+    paired.then(|| {
+        (0..steps)
+            .map(|k| {
+                let runs: Vec<Vec<f64>> = pairs
+                    .iter()
+                    .map(|(a, b)| a.curves.iter().zip(&b.curves).map(|(x, y)| x[k] - y[k]).collect())
+                    .collect();
+                stats::hierarchical_mean(&runs, stats::Bootstrap::default())
+            })
+            .collect()
+    })
+}
+
 fn colour(m: Method) -> RGBColor {
     match m {
         Method::Maml => RGBColor(40, 110, 190),
@@ -194,6 +221,20 @@ pub fn pages(data_dir: &Path, generated: &str) -> Result<Vec<(String, String)>> 
             run.title,
             run.chart
         );
+        for other in [Method::Pretrained, Method::Random] {
+            if let Some(d) = paired_difference(&results, other) {
+                let steps: Vec<String> = d
+                    .iter()
+                    .enumerate()
+                    .map(|(k, i)| format!("{k}: {:.1} [{:.1}, {:.1}]", i.estimate, i.low, i.high))
+                    .collect();
+                md += &format!(
+                    "MAML minus {} after each number of steps, paired (the same held-out tasks per training seed): {}.\n\n",
+                    other.label(),
+                    steps.join("; ")
+                );
+            }
+        }
         let lrs: Vec<String> = done
             .iter()
             .filter(|c| c.lrs.iter().any(|&lr| lr > 0.0))

@@ -107,3 +107,40 @@ fn the_cheetah_direction_study_trains_and_evaluates_every_method() {
     let maml = GaussianMlp::load(&out.join("models/maml-s0/best.safetensors"), "cheetah-direction").unwrap();
     assert_eq!(oracle.policy.obs, maml.policy.obs + 1);
 }
+
+#[test]
+fn maml_against_a_baseline_is_paired_per_seed_and_task() {
+    let curves = |method, seed, shift: f64| Curves {
+        method,
+        seed,
+        lrs: vec![0.1],
+        // Tasks far apart: unpaired intervals would be wide, the paired difference is exact.
+        curves: (0..5)
+            .map(|t| vec![10.0 * t as f64 + shift, 20.0 * t as f64 + 2.0 * shift])
+            .collect(),
+        ran_on: Machine::this(),
+    };
+    let results = vec![
+        (
+            Method::Maml,
+            vec![Some(curves(Method::Maml, 0, 1.0)), Some(curves(Method::Maml, 1, 1.5))],
+        ),
+        (
+            Method::Pretrained,
+            vec![
+                Some(curves(Method::Pretrained, 0, 0.0)),
+                Some(curves(Method::Pretrained, 1, 0.0)),
+            ],
+        ),
+    ];
+    let d = page::paired_difference(&results, Method::Pretrained).expect("paired");
+    for (k, want) in [(0, (1.0, 1.5)), (1, (2.0, 3.0))] {
+        let i = d[k];
+        assert!(i.low >= want.0 - 1e-9 && i.high <= want.1 + 1e-9, "step {k}: {i:?}");
+        assert!((i.estimate - (want.0 + want.1) / 2.0).abs() < 1e-9, "step {k}: {i:?}");
+    }
+    assert!(
+        page::paired_difference(&results, Method::Random).is_none(),
+        "no random results"
+    );
+}
