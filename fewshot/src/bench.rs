@@ -87,6 +87,7 @@ pub fn preset(name: &str) -> Option<BenchConfig> {
             rounds: 6,
             slots: 128,
             key_size: 128,
+            fce_steps: 0,
         },
         eval: EvalConfig {
             episodes: 200,
@@ -182,7 +183,7 @@ pub fn run_method(cfg: &BenchConfig, data: &Dataset, method: Method, progress: &
         let score: Box<dyn Fn(&Episode) -> f64 + Sync> = match method {
             Method::PixelNn => Box::new(|ep| pixel_nn(test, ep)),
             Method::Matching => {
-                let mut m = Matching::new(cfg.net, &mut rng);
+                let mut m = Matching::new(cfg.net, t.fce_steps, &mut rng);
                 m.train(&background, ways, t, &mut rng);
                 Box::new(move |ep| m.score(test, ep))
             }

@@ -9,7 +9,7 @@ use dynamics::meta::{adapt, meta_gradient, Order, Window};
 use dynamics::optim::Adam;
 use dynamics::{grad, no_grad, Axis, Params, Tensor, Var};
 use memory::lrre::{Memory, Settings, Value};
-use memory::matching;
+use memory::matching::{self, FullContext};
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
@@ -35,6 +35,13 @@ pub struct TrainConfig {
     /// LRRE: the memory's slots and key size (k = every slot).
     pub slots: usize,
     pub key_size: usize,
+    /// Matching networks' full context embeddings with this many processing steps (0: none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fce_steps: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 fn argmax(row: &[f64]) -> usize {
@@ -79,17 +86,26 @@ pub fn pixel_nn(split: &Split, e: &Episode) -> f64 {
     right as f64 / e.query.len() as f64
 }
 
-/// Matching networks without full context embeddings: f = g = the embedding network.
+/// Matching networks: f' = g' = the embedding network, then optionally the full context
+/// embeddings (`fce`).
 pub struct Matching {
     pub net: ConvNet,
+    pub fce: Option<FullContext>,
     pub params: Params<f64>,
 }
 
 impl Matching {
-    pub fn new(net: ConvNet, rng: &mut StdRng) -> Self {
+    pub fn new(net: ConvNet, fce_steps: usize, rng: &mut StdRng) -> Self {
+        let fce = (fce_steps > 0).then_some(FullContext {
+            dim: net.features(),
+            steps: fce_steps,
+        });
+        let mut named = net.init(rng);
+        named.extend(fce.map(|f| f.init(rng)).unwrap_or_default());
         Self {
             net,
-            params: Params::new(net.init(rng)),
+            fce,
+            params: Params::new(named),
         }
     }
 
@@ -99,6 +115,14 @@ impl Matching {
         let embedded = self.net.forward(params, &Var::constant(split.rows(&items)));
         let support = embedded.slice(Axis::Rows, 0, e.support.len());
         let query = embedded.slice(Axis::Rows, e.support.len(), items.len());
+        let (query, support) = match &self.fce {
+            None => (query, support),
+            Some(fce) => {
+                let p = &params[self.net.param_count()..];
+                let support = fce.support(p, &support);
+                (fce.queries(p, &query, &support), support)
+            }
+        };
         matching::attend(&query, &support, &e.support_labels, e.ways)
     }
 

@@ -193,7 +193,7 @@ fn matching_training_lowers_its_loss_on_held_out_background_episodes() {
             / 100.0
     };
     let mut rng = StdRng::seed_from_u64(0);
-    let mut m = Matching::new(tiny_net(), &mut rng);
+    let mut m = Matching::new(tiny_net(), 0, &mut rng);
     let before = mean(&m);
     m.train(&train, 5, &tiny_train(150), &mut rng);
     let after = mean(&m);
@@ -212,6 +212,7 @@ fn the_benchmark_scores_every_method_on_every_ways_and_shots() {
             rounds: 3,
             slots: 32,
             key_size: 16,
+            fce_steps: 1,
             ..tiny_train(3)
         },
         eval: crate::bench::EvalConfig {

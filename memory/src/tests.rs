@@ -150,3 +150,50 @@ fn matching_attention_weights_the_nearest_support_and_its_gradient_is_exact() {
         assert!((g[0].value().data()[j] - numeric).abs() < 1e-6, "entry {j}");
     }
 }
+
+#[test]
+fn full_context_embeddings_see_the_whole_support_and_their_gradients_are_exact() {
+    use crate::matching::FullContext;
+    use dynamics::Params;
+    let fce = FullContext { dim: 3, steps: 2 };
+    let params = Params::new(fce.init(&mut StdRng::seed_from_u64(1)));
+    assert_eq!(params.len(), FullContext::PARAMS);
+    let support = Tensor::from_vec(vec![1.0, 0.0, 0.2, 0.0, 1.0, -0.3, 0.5, 0.5, 0.9], (3, 3));
+    let queries = Tensor::from_vec(vec![0.9, 0.1, 0.0, -0.2, 1.0, 0.4], (2, 3));
+    let g = |s: &Tensor<f64>| fce.support(&params.vars, &Var::constant(s.clone()));
+    // The first support row's embedding changes when only the last support row does.
+    let mut moved = support.to_vec();
+    moved[8] = -0.9;
+    let (a, b) = (g(&support), g(&Tensor::from_vec(moved, (3, 3))));
+    assert!((a.value().data()[0] - b.value().data()[0]).abs() > 1e-6, "no context");
+    // No processing steps: the query embeddings as given.
+    let none = FullContext { steps: 0, ..fce };
+    let f0 = none.queries(&params.vars, &Var::constant(queries.clone()), &a);
+    assert_eq!(f0.value().data(), queries.data());
+    // The loss through both against central differences, in a weight of each LSTM.
+    let total = |p: &[Var<f64>]| {
+        let s = fce.support(p, &Var::constant(support.clone()));
+        let f = fce.queries(p, &Var::constant(queries.clone()), &s);
+        loss(&attend(&f, &s, &[0, 1, 2], 3), &[0, 1])
+    };
+    let grads = grad(&total(&params.vars), &params.vars, false);
+    for which in [0, 4, 8] {
+        let value = params.vars[which].value();
+        for j in [0, 5] {
+            let shifted = |h: f64| {
+                let mut v = value.to_vec();
+                v[j] += h;
+                let mut p = params.values();
+                p[which] = Tensor::from_vec(v, value.shape());
+                total(&params.with_values(p).vars).item()
+            };
+            let numeric = (shifted(1e-6) - shifted(-1e-6)) / 2e-6;
+            let exact = grads[which].value().data()[j];
+            assert!(
+                (exact - numeric).abs() < 1e-6,
+                "tensor {which} entry {j}: {exact} vs {numeric}"
+            );
+            assert!(exact != 0.0, "tensor {which} entry {j} gets no gradient");
+        }
+    }
+}
