@@ -10,6 +10,7 @@ mod kind;
 pub mod mujoco;
 mod obs;
 pub mod perturb;
+pub mod push;
 pub mod reach;
 pub mod render;
 pub mod reward;
