@@ -4,7 +4,7 @@
      `objects` marker below is (each a body on two slide joints and a hinge about z, so it moves in the
      table's plane: with gravity off, as in Gym's pusher, the slide joints' damping is the
      sliding friction). Timestep 0.01, 5 per control step (dt 0.05, T = 100 is 5 s); 7 motors,
-     ctrlrange +-2 as Gym's. Camera `top` looks down on the table for the vision input. -->
+     ctrlrange +-1 with gear 2: Gym's torques of +-2 for actions in [-1, 1]. Camera `top` looks down on the table for the vision input. -->
 <mujoco model="push">
   <compiler angle="radian" inertiafromgeom="true"/>
   <option gravity="0 0 0" integrator="Euler" iterations="20" timestep="0.01"/>
@@ -14,7 +14,7 @@
   <default>
     <joint armature="0.04" damping="1" limited="true"/>
     <geom conaffinity="0" condim="1" contype="0" density="300" friction=".8 .1 .1" margin="0.002"/>
-    <motor ctrllimited="true" ctrlrange="-2 2" gear="1"/>
+    <motor ctrllimited="true" ctrlrange="-1 1" gear="2"/>
   </default>
   <worldbody>
     <light diffuse=".5 .5 .5" dir="0 0 -1" pos="0 0 3"/>

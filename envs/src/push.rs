@@ -230,9 +230,9 @@ impl Push {
         self.steps = 0;
     }
 
-    /// One control step with torques in [−2, 2] (clamped).
+    /// One control step with actions in [−1, 1] (clamped; torques of ±2 N m, Gym's).
     pub fn step(&mut self, action: [f64; ACT_DIM]) -> Result<(), MujocoError> {
-        let ctrl = action.map(|a| a.clamp(-2.0, 2.0));
+        let ctrl = action.map(|a| a.clamp(-1.0, 1.0));
         self.sim.step(&ctrl, FRAME_SKIP, self.steps)?;
         self.steps += 1;
         Ok(())
@@ -248,6 +248,20 @@ impl Push {
     /// The end effector (between the fingertips).
     pub fn tip(&self) -> [f64; 3] {
         self.sim.site_xpos(self.tip)
+    }
+
+    /// Joint positions and speeds of the arm and the objects: everything the scene's future
+    /// depends on (for planning experts).
+    pub fn state(&self) -> Vec<f64> {
+        [Physics::qpos(&self.sim), Physics::qvel(&self.sim)].concat()
+    }
+
+    /// Puts the scene in `state` (from [`Push::state`]).
+    pub fn set_state(&mut self, state: &[f64]) {
+        let nq = self.sim.nq();
+        self.sim.qpos_mut().copy_from_slice(&state[..nq]);
+        self.sim.qvel_mut().copy_from_slice(&state[nq..]);
+        self.sim.refresh();
     }
 
     /// What a state-based policy sees: the arm's joint angles and speeds, the end effector, and

@@ -104,8 +104,8 @@ fn the_arm_reaches_down_to_the_table_and_sweeps_an_object_away() {
     let mut lowest = f64::INFINITY;
     for t in 0..T {
         // Shoulder lift first (down to the table), then the pan sweeps the hand round.
-        let pan = if t < 30 { 0.0 } else { 2.0 };
-        p.step([pan, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        let pan = if t < 30 { 0.0 } else { 1.0 };
+        p.step([pan, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
         lowest = lowest.min(p.tip()[2]);
     }
     assert!(lowest < -0.25, "the hand stays {lowest} m high");
