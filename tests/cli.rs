@@ -2,23 +2,14 @@
 
 use std::process::Command;
 
+mod common;
+use common::limber;
+
 /// The checkpoint `limber demo` ships.
 const SHIPPED: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/runlib/assets/demo/cheetah_gbac.safetensors"
 );
-
-fn limber(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
-        .args(args)
-        .output()
-        .expect("run limber");
-    (
-        out.status.success(),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
 
 #[test]
 fn tasks_prints_the_suite_as_markdown_and_json() {

@@ -1,25 +1,11 @@
 //! `limber fewshot` as a user runs it: the JSON line, the run folder that continues a killed run,
 //! and Omniglot's folder layout written and read back.
 
-use std::process::Command;
-
-fn limber(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
-        .args(args)
-        .output()
-        .expect("run limber");
-    (
-        out.status.success(),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
+mod common;
+use common::limber;
 
 fn temp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("limber-fewshot-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("fewshot", name)
 }
 
 /// A config small enough for a test: 20 + 10 characters, an 8-filter network, a few steps.

@@ -1,26 +1,11 @@
 //! `limber imitate` as a user runs it: the whole experiment on a tiny config, its JSON line, the
 //! table and the chart, a cached re-run, and one-line errors for a bad config or demo file.
 
-use std::process::Command;
-
-fn limber(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_limber"))
-        .args(args)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .expect("run limber");
-    (
-        out.status.success(),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
+mod common;
+use common::limber;
 
 fn temp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("limber-imitate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::fresh_dir("imitate", name)
 }
 
 /// The quick preset, shrunk to seconds (each `key = ...` line replaced).

@@ -70,7 +70,7 @@ impl Object {
         Self {
             family,
             scale: rng.random_range(0.8..1.2),
-            rgb: hsv(hue, rng.random_range(0.5..0.9), rng.random_range(0.6..0.95)),
+            rgb: crate::render::hsv(hue as f32, rng.random_range(0.5..0.9), rng.random_range(0.6..0.95)),
             mass: rng.random_range(0.2..1.0),
             friction: rng.random_range(0.3..1.0),
         }
@@ -128,21 +128,6 @@ impl Object {
 
 /// A primitive of an object: MuJoCo's geom type, size, position and orientation (w, x, y, z).
 type Part = (&'static str, [f64; 3], [f64; 3], [f64; 4]);
-
-fn hsv(h: f64, s: f64, v: f64) -> [f32; 3] {
-    let h6 = h * 6.0;
-    let f = h6 - h6.floor();
-    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
-    let rgb = match h6.floor() as i32 % 6 {
-        0 => [v, t, p],
-        1 => [q, v, p],
-        2 => [p, v, t],
-        3 => [p, q, v],
-        4 => [t, p, v],
-        _ => [v, p, q],
-    };
-    rgb.map(|c| c as f32)
-}
 
 /// One trial's scene: the objects' start poses (x, y, yaw), the arm at rest at zero angles.
 #[derive(Clone, Debug, PartialEq)]

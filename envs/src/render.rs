@@ -10,6 +10,22 @@ use mujoco_rs::mujoco_c::_mjtGeomBase as GeomType;
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::{MjRenderer, RendererError};
 
+/// The RGB colour (each in [0, 1]) of hue `h` ∈ [0, 1), saturation `s` and value `v`: how the
+/// domains colour their targets and objects.
+pub fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
+    let h6 = h * 6.0;
+    let f = h6 - h6.floor();
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
+    match h6.floor() as i32 % 6 {
+        0 => [v, t, p],
+        1 => [q, v, p],
+        2 => [p, v, t],
+        3 => [p, q, v],
+        4 => [t, p, v],
+        _ => [v, p, q],
+    }
+}
+
 /// The Debian packages that give EGL on Mesa's software rasterizer.
 pub const EGL_PACKAGES: &str = "libegl1 libegl-mesa0 libgl1-mesa-dri";
 

@@ -32,21 +32,7 @@ impl Split {
 pub fn color(i: usize) -> [f32; 3] {
     let hue = (i % (PALETTE / 2)) as f32 / (PALETTE / 2) as f32;
     let saturation = if i < PALETTE / 2 { 0.9 } else { 0.5 };
-    hsv(hue, saturation, 0.9)
-}
-
-fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
-    let h6 = h * 6.0;
-    let f = h6 - h6.floor();
-    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
-    match h6.floor() as i32 % 6 {
-        0 => [v, t, p],
-        1 => [q, v, p],
-        2 => [p, v, t],
-        3 => [p, q, v],
-        4 => [t, p, v],
-        _ => [v, p, q],
-    }
+    envs::render::hsv(hue, saturation, 0.9)
 }
 
 /// One reaching task.
