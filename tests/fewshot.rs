@@ -151,6 +151,13 @@ fn the_glyphs_written_in_omniglots_layout_are_read_back_by_eval() {
         !ok && stderr.contains("images_background") && stderr.contains("no such folder"),
         "{stderr}"
     );
+    // Too few renderings for the episodes: one line naming the class, before anything trains.
+    std::fs::write(&config, TINY.replace("renderings = 6", "renderings = 3")).unwrap();
+    let (ok, _, stderr) = limber(&["fewshot", "eval", "--config", config.to_str().unwrap()]);
+    assert!(
+        !ok && stderr.contains("class Alphabet_04/character01 has 3 images"),
+        "{stderr}"
+    );
     let (ok, _, stderr) = limber(&["fewshot", "eval", "--preset", "huge"]);
     assert!(!ok && stderr.contains("no few-shot preset \"huge\""), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();

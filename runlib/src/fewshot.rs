@@ -45,16 +45,37 @@ pub fn config(preset: &str, file: Option<&Path>, omniglot: Option<PathBuf>) -> R
             cfg.glyphs.size
         );
     }
-    let most = e.shots.iter().max().copied().unwrap_or(0) + e.queries.max(1);
-    if most > cfg.glyphs.renderings && cfg.omniglot.is_none() {
-        bail!(
-            "eval.shots up to {} with {} queries need {most} images per class; glyphs.renderings is {}",
-            most - e.queries.max(1),
-            e.queries,
-            cfg.glyphs.renderings
-        );
-    }
     Ok(cfg)
+}
+
+/// Whether the data has the classes and images the config's episodes draw: a clear error
+/// naming the split and class instead of a failed draw mid-run.
+fn check_data(cfg: &BenchConfig, data: &fewshot::Dataset) -> Result<()> {
+    let (e, t) = (&cfg.eval, &cfg.train);
+    let most_ways = e.ways.iter().max().copied().unwrap_or(0);
+    let test_images =
+        (e.shots.iter().max().copied().unwrap_or(0) + e.queries).max(e.shots.iter().max().map_or(1, |s| s + 1));
+    let train_images = (t.shots + t.queries).max(t.rounds);
+    for (name, split, images) in [
+        ("background", &data.background, train_images),
+        ("evaluation", &data.evaluation, test_images),
+    ] {
+        if split.len() < most_ways {
+            bail!(
+                "{most_ways}-way episodes need {most_ways} classes; the {name} split has {}",
+                split.len()
+            );
+        }
+        if let Some(c) = (0..split.len()).find(|&c| split.count(c) < images) {
+            bail!(
+                "the {name} split's class {}/{} has {} images; the episodes draw {images} of each",
+                split.classes[c].alphabet,
+                split.classes[c].name,
+                split.count(c)
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Runs (or, in `out`, continues) the benchmark and returns every method's rows.
@@ -85,7 +106,9 @@ pub fn eval(cfg: &BenchConfig, out: Option<&Path>, bars: &dyn Bars) -> Result<Ve
         }
         if data.is_none() {
             bars.println("generating the data");
-            data = Some(fewshot::bench::data(cfg)?);
+            let loaded = fewshot::bench::data(cfg)?;
+            check_data(cfg, &loaded)?;
+            data = Some(loaded);
         }
         let start = Instant::now();
         let done = MethodResults {
