@@ -235,18 +235,15 @@ impl Push {
         self.sim.site_xpos(self.tip)
     }
 
-    /// Joint positions and speeds of the arm and the objects: everything the scene's future
-    /// depends on (for planning experts).
+    /// The scene's whole integration state (MuJoCo's: time, positions, speeds, warm start): everything
+    /// its future depends on, for planning experts.
     pub fn state(&self) -> Vec<f64> {
-        [Physics::qpos(&self.sim), Physics::qvel(&self.sim)].concat()
+        self.sim.save()
     }
 
     /// Puts the scene in `state` (from [`Push::state`]).
     pub fn set_state(&mut self, state: &[f64]) {
-        let nq = self.sim.nq();
-        self.sim.qpos_mut().copy_from_slice(&state[..nq]);
-        self.sim.qvel_mut().copy_from_slice(&state[nq..]);
-        self.sim.refresh();
+        self.sim.restore(state);
     }
 
     /// What a state-based policy sees: the arm's joint angles and speeds, the end effector, and

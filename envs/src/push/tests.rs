@@ -113,3 +113,23 @@ fn the_arm_reaches_down_to_the_table_and_sweeps_an_object_away() {
     assert!(moved > 0.05, "the object moved {moved} m");
     assert_eq!(&p.pose(1)[..2], &[0.0, 0.3], "the object off the sweep stays");
 }
+
+#[test]
+fn a_saved_state_replays_the_same_future() {
+    let mut p = Push::new(&[object(0, 0.5, 0.5), object(1, 0.5, 0.5)]).unwrap();
+    p.reset(&Layout::sample(&mut StdRng::seed_from_u64(3)));
+    let act = [0.3, 1.0, -0.2, 0.1, 0.0, -0.4, 0.2];
+    for _ in 0..10 {
+        p.step(act).unwrap();
+    }
+    let saved = p.state();
+    let future = |p: &mut Push| {
+        for _ in 0..20 {
+            p.step(act).unwrap();
+        }
+        (p.tip(), p.pose(0), p.state())
+    };
+    let first = future(&mut p);
+    p.set_state(&saved);
+    assert_eq!(future(&mut p), first);
+}
