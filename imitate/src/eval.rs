@@ -171,9 +171,14 @@ pub fn outcomes(
                     .collect();
                 net.prepare(theta, &demos)
             };
-            // MIL: one adaptation on every view, no context; a baseline: each view's context.
+            // MIL: one adaptation on every view, and its memory variants' one memory of them all;
+            // a baseline: each view's context.
             let (phi, contexts): (_, Vec<Context>) = if net.method.is_mil() {
-                (net.adapt(theta, &read(0..views), false), vec![Context::None])
+                let demos = read(0..views);
+                let phi = net.adapt(theta, &demos, false);
+                let _g = no_grad();
+                let context = net.context(&phi, &demos);
+                (phi, vec![context])
             } else {
                 let _g = no_grad();
                 (

@@ -43,6 +43,10 @@ pub struct EvalConfig {
     /// symmetries, its torques turned back and averaged ([`crate::eval::outcomes`]; 1: as given).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub views: usize,
+    /// Every method is trained with this many seeds, `train.seed` and those after it, and each
+    /// is evaluated on the same trials: the spread over training runs (1: `train.seed` alone).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub train_seeds: usize,
 }
 
 fn one() -> usize {
@@ -115,7 +119,10 @@ impl ImitateConfig {
                 && v.renderings >= 1
         });
         let attention = c.eval.methods.contains(&Method::LstmAttention);
-        let checks: [(&str, bool); 11] = [
+        if let Some(problem) = c.policy.memory.as_ref().and_then(|m| m.problem()) {
+            return Err(error(problem.into()));
+        }
+        let checks: [(&str, bool); 12] = [
             (
                 "policy.vision: width and height must be at least 8, the other sizes at least 1",
                 vision_ok,
@@ -129,6 +136,7 @@ impl ImitateConfig {
             ("train.iterations must be at least 1", c.train.iterations >= 1),
             ("train.meta_batch must be at least 1", c.train.meta_batch >= 1),
             ("eval.trials must be at least 1", c.eval.trials >= 1),
+            ("eval.train_seeds must be at least 1", c.eval.train_seeds >= 1),
             (
                 "eval.views must be between 1 and 8 (the arena's symmetries)",
                 (1..=crate::eval::SYMMETRIES).contains(&c.eval.views),
@@ -180,11 +188,22 @@ pub struct Row {
     pub dataset_size: usize,
     pub success: f64,
     pub trials: usize,
+    /// The training seed (absent in rows from before several were run: `train.seed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_seed: Option<u64>,
+    /// Successes per test task, in order (absent in rows from before they were kept): what
+    /// intervals over tasks and training seeds are drawn from.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub task_hits: Vec<usize>,
     /// Where the row was computed ([`Experiment::ran_on`]; absent in rows from before it was
     /// recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ran_on: Option<serde_json::Value>,
 }
+
+/// Keeps a named row: reads it from the folder, or makes it and writes it there.
+type RowCache<'a> =
+    dyn FnMut(String, &mut dyn FnMut() -> Result<Row, ExperimentError>) -> Result<(), ExperimentError> + 'a;
 
 /// What the experiment reports as it goes.
 pub enum Progress<'a> {
@@ -265,20 +284,39 @@ impl Experiment {
         Ok(Some(f))
     }
 
-    pub fn checkpoint(&self, method: Method, size: usize) -> PathBuf {
-        self.dir.join("models").join(format!("{method}-{size}.safetensors"))
+    /// The training seeds, `train.seed` first.
+    pub fn train_seeds(&self) -> impl Iterator<Item = u64> {
+        let first = self.config.train.seed;
+        (0..self.config.eval.train_seeds as u64).map(move |i| first + i)
     }
 
-    /// `method` meta-trained on the first `size` tasks (cached; resumed if killed).
+    /// What a cached file of (method, size, seed) is called: `{method}-{size}`, and
+    /// `-seed{seed}` after it for every seed but the first (whose files predate the others).
+    fn stem(&self, method: Method, size: usize, seed: u64) -> String {
+        if seed == self.config.train.seed {
+            format!("{method}-{size}")
+        } else {
+            format!("{method}-{size}-seed{seed}")
+        }
+    }
+
+    pub fn checkpoint(&self, method: Method, size: usize, seed: u64) -> PathBuf {
+        self.dir
+            .join("models")
+            .join(format!("{}.safetensors", self.stem(method, size, seed)))
+    }
+
+    /// `method` meta-trained with `seed` on the first `size` tasks (cached; resumed if killed).
     pub fn train(
         &self,
         method: Method,
         size: usize,
+        seed: u64,
         data: &Dataset,
         frames: Option<&Frames>,
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<Policy, ExperimentError> {
-        let path = self.checkpoint(method, size);
+        let path = self.checkpoint(method, size, seed);
         std::fs::create_dir_all(path.parent().expect("models dir")).map_err(|source| ExperimentError::Io {
             path: path.clone(),
             source,
@@ -291,10 +329,14 @@ impl Experiment {
         progress(training());
         // A phase's first step opens its bar; the first iteration after a phase reopens training's.
         let in_phase = std::sync::atomic::AtomicBool::new(false);
+        let config = TrainConfig {
+            seed,
+            ..self.config.train.clone()
+        };
         let (policy, _) = train::train(
             method,
             &self.config.policy,
-            &self.config.train,
+            &config,
             &data.prefix(size),
             frames,
             &path,
@@ -356,45 +398,80 @@ impl Experiment {
                 dataset_size: 0,
                 success: random as f64 / trials as f64,
                 trials,
+                train_seed: None,
+                task_hits: vec![],
                 ran_on: self.ran_on.clone(),
             })
         })?;
-        for &size in &c.eval.sizes {
-            for &method in &c.eval.methods {
-                let mut policy: Option<Policy> = None;
-                for &shots in &c.eval.shots {
-                    cached(format!("{method}-{size}-{shots}"), &mut || {
-                        if frames.is_none() {
-                            frames = Some((self.frames(&train_data, progress)?, self.frames(&test, progress)?));
-                        }
-                        let (train_frames, test_frames) = frames.as_ref().expect("rendered");
-                        if policy.is_none() {
-                            policy = Some(self.train(method, size, &train_data, train_frames.as_ref(), progress)?);
-                        }
-                        let p = policy.as_ref().expect("trained");
-                        let ends = crate::eval::outcomes(
-                            p,
-                            &test,
-                            test_frames.as_ref(),
-                            shots,
-                            c.eval.views,
-                            c.eval.trials,
-                            c.eval.seed,
-                        )?;
-                        let hits = ends.iter().filter(|o| o.reached).count();
-                        Ok(Row {
-                            method: method.name().into(),
-                            shots,
-                            dataset_size: size * c.data.demos_per_task,
-                            success: hits as f64 / trials as f64,
-                            trials,
-                            ran_on: self.ran_on.clone(),
-                        })
-                    })?;
+        for seed in self.train_seeds() {
+            for &size in &c.eval.sizes {
+                for &method in &c.eval.methods {
+                    self.cells(
+                        method,
+                        size,
+                        seed,
+                        &train_data,
+                        &test,
+                        &mut frames,
+                        &mut cached,
+                        progress,
+                    )?;
                 }
             }
         }
         Ok(rows)
+    }
+
+    /// The rows of `method` trained with `seed` on `size` tasks, one per shot count (`cached`
+    /// keeps them; the frames are rendered and the policy trained only if a row is missing).
+    #[allow(clippy::too_many_arguments)]
+    fn cells(
+        &self,
+        method: Method,
+        size: usize,
+        seed: u64,
+        train_data: &Dataset,
+        test: &Dataset,
+        frames: &mut Option<(Option<Frames>, Option<Frames>)>,
+        cached: &mut RowCache,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(), ExperimentError> {
+        let c = &self.config;
+        let trials = test.tasks.len() * c.eval.trials;
+        let mut policy: Option<Policy> = None;
+        for &shots in &c.eval.shots {
+            let name = match self.stem(method, size, seed).split_once("-seed") {
+                Some((head, seed)) => format!("{head}-{shots}-seed{seed}"),
+                None => format!("{method}-{size}-{shots}"),
+            };
+            cached(name, &mut || {
+                if frames.is_none() {
+                    *frames = Some((self.frames(train_data, progress)?, self.frames(test, progress)?));
+                }
+                let (train_frames, test_frames) = frames.as_ref().expect("rendered");
+                if policy.is_none() {
+                    policy = Some(self.train(method, size, seed, train_data, train_frames.as_ref(), progress)?);
+                }
+                let p = policy.as_ref().expect("trained");
+                let e = &c.eval;
+                let ends = crate::eval::outcomes(p, test, test_frames.as_ref(), shots, e.views, e.trials, e.seed)?;
+                let task_hits: Vec<usize> = ends
+                    .chunks(e.trials)
+                    .map(|task| task.iter().filter(|o| o.reached).count())
+                    .collect();
+                Ok(Row {
+                    method: method.name().into(),
+                    shots,
+                    dataset_size: size * c.data.demos_per_task,
+                    success: task_hits.iter().sum::<usize>() as f64 / trials as f64,
+                    trials,
+                    train_seed: Some(seed),
+                    task_hits,
+                    ran_on: self.ran_on.clone(),
+                })
+            })?;
+        }
+        Ok(())
     }
 }
 

@@ -5,41 +5,15 @@
 //! body; all are trained on the same pairs (a demonstration to learn from, another of the same
 //! task to imitate). With [`VisionConfig`] the observation is an image plus the arm's own state:
 //! a convolution stack with spatial soft-argmax turns each frame into feature points first.
+//! MIL's memory variants also read an episodic memory of the demonstration ([`crate::recall`]).
 
+pub use crate::method::Method;
+use crate::recall::{MemoryConfig, Recall};
+pub use crate::vision::VisionConfig;
 use dynamics::{grad, spatial_soft_argmax, Axis, Conv2d, Float, Lstm, Params, Tensor, Var};
 use envs::reach::{ACT_DIM, OBS_DIM, T};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-
-/// The methods compared.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// Meta-imitation learning with the bias transformation.
-    Mil,
-    /// MIL without the bias transformation (the thesis' ablation).
-    MilNoBt,
-    /// An MLP on the observation and the demonstration's final observation.
-    Contextual,
-    /// An MLP on the observation and an LSTM's encoding of the demonstration.
-    Lstm,
-    /// An MLP on the observation and an attention read over the LSTM's demonstration steps.
-    LstmAttention,
-}
-
-names::named!(Method, "method", {
-    Mil => "mil",
-    MilNoBt => "mil-no-bt",
-    Contextual => "contextual",
-    Lstm => "lstm",
-    LstmAttention => "lstm-attention",
-});
-
-impl Method {
-    pub fn is_mil(self) -> bool {
-        matches!(self, Method::Mil | Method::MilNoBt)
-    }
-}
 
 /// Network sizes and MIL's inner loop. Defaults: the quick preset's (thesis B.2.1 sizes; the inner
 /// step as tuned here, docs/guides/imitation.md; the reference code's values: thesis appendix B.2).
@@ -73,49 +47,9 @@ pub struct PolicyConfig {
     /// Image input instead of the targets' positions (absent: state input).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vision: Option<VisionConfig>,
-}
-
-/// A vision policy's image and convolution stack (thesis B.2.1, reaching: 80 × 64 RGB, three
-/// 3 × 3 convolutions of 30 filters with stride 2), then spatial soft-argmax: two coordinates per
-/// filter, beside the joint angles and the fingertip, are what the MLP body reads. MIL's inner
-/// step adapts the body and the bias transformation, not the convolutions (the reference adapts
-/// them too; here that would run the inner gradient back through every frame's convolutions,
-/// the dominant cost): they are meta-learned, and a frame's features are computed once per task.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VisionConfig {
-    pub width: usize,
-    pub height: usize,
-    pub filters: usize,
-    pub layers: usize,
-    pub kernel: usize,
-    pub stride: usize,
-    /// The last convolution's stride if not `stride`: 1 gives the soft-argmax a feature map twice
-    /// as fine (20 × 16 for the preset's image), which located targets better in pose pretraining.
+    /// The memory variants' memory (absent: [`MemoryConfig::default`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub last_stride: Option<usize>,
-    /// Renderings of each training demonstration: the first as demonstrated, the others turned
-    /// and mirrored at random (training adds the arena's eight symmetries to each in image space).
-    pub renderings: usize,
-    /// Each turned rendering of a training task's demonstrations also in the colours of another
-    /// training task ([`crate::vision::recolored`]): the colours then no longer tell the task.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub recolor: bool,
-    /// Each turned rendering also with the two distractor targets moved to fresh positions
-    /// ([`Trajectory::with_distractors_moved`](crate::expert::Trajectory::with_distractors_moved)):
-    /// the scene's shape then no longer tells the task either (what `train.distractors` does for
-    /// the state input; a vision policy's state has no targets, so the copy is exact).
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub distractors: bool,
-    /// Steps of pose pretraining before meta-training (0: none): the convolutions learn, with a
-    /// small head, where the target of a given colour is in a training frame ([`crate::pose`]).
-    #[serde(default)]
-    pub pretrain: usize,
-    /// Meta-training leaves the convolutions as they are (pretrained or not) and reads every
-    /// training frame's feature points from a table made once: a meta-step then costs what a
-    /// state policy's does.
-    #[serde(default)]
-    pub freeze: bool,
+    pub memory: Option<MemoryConfig>,
 }
 
 /// What a vision policy sees of the arm besides the image: the joint angles (cosine, sine) and
@@ -137,6 +71,7 @@ impl Default for PolicyConfig {
             lstm_hidden: 512,
             context: 64,
             vision: None,
+            memory: None,
         }
     }
 }
@@ -161,6 +96,8 @@ pub enum Context<T: Float = f32> {
     Encoding(Var<T>),
     /// Every demonstration step's encoding (k·T × context), to attend over.
     Memory(Var<T>),
+    /// A memory variant's memory of the demonstrations.
+    Recall(Recall<T>),
 }
 
 /// A method's network: the MLP body's layers, then the method's extra parts, in one parameter
@@ -180,7 +117,7 @@ impl Network {
     }
 
     fn bias_transform(&self) -> usize {
-        if self.method == Method::Mil {
+        if matches!(self.method, Method::Mil | Method::MilLrre | Method::MilMatching) {
             self.config.bias_transform
         } else {
             0
@@ -246,17 +183,32 @@ impl Network {
         self.method.is_mil() && self.config.learn_inner_lr
     }
 
-    /// Parameters before the convolutions' (which come last): the adapted ones, then their
-    /// learned step-size scales if any.
-    pub fn n_before_conv(&self) -> usize {
+    /// Where the memory's key projection is: after the adapted parameters and their learned
+    /// step-size scales if any (the inner loss reads no memory: its gradient there is zero).
+    fn memory_at(&self) -> usize {
         self.n_adapted() * (1 + usize::from(self.learns_inner_lr()))
+    }
+
+    /// Parameters before the convolutions' (which come last): the adapted ones, their learned
+    /// step-size scales if any, the memory's key projection if any.
+    pub fn n_before_conv(&self) -> usize {
+        self.memory_at() + usize::from(self.method.has_memory())
+    }
+
+    fn memory(&self) -> MemoryConfig {
+        self.config.memory.clone().unwrap_or_default()
+    }
+
+    /// Units of the last hidden layer (the body's inputs if none): a memory's keys come from it.
+    fn last_hidden(&self) -> usize {
+        self.config.hidden.last().copied().unwrap_or_else(|| self.body_inputs())
     }
 
     fn body_inputs(&self) -> usize {
         self.feature_dim()
             + self.bias_transform()
             + match self.method {
-                Method::Mil | Method::MilNoBt => 0,
+                Method::Mil | Method::MilNoBt | Method::MilLrre | Method::MilMatching => 0,
                 Method::Contextual => self.feature_dim(),
                 Method::Lstm | Method::LstmAttention => self.config.context,
             }
@@ -266,7 +218,12 @@ impl Network {
         let mut sizes = vec![self.body_inputs()];
         sizes.extend(&self.config.hidden);
         sizes.push(ACT_DIM);
-        sizes.windows(2).map(|w| (w[0], w[1])).collect()
+        let mut layers: Vec<(usize, usize)> = sizes.windows(2).map(|w| (w[0], w[1])).collect();
+        if self.method.has_memory() {
+            // The output layer also reads the memory's answer, an action.
+            layers.last_mut().expect("an output layer").0 += ACT_DIM;
+        }
+        layers
     }
 
     fn encoder(&self) -> Option<Lstm> {
@@ -291,8 +248,7 @@ impl Network {
             out.push(("bias_transform".into(), (1, self.bias_transform())));
         }
         if self.method.is_mil() && self.config.two_head {
-            let last = *self.config.hidden.last().unwrap_or(&OBS_DIM);
-            out.push(("head2.weight".into(), (last, ACT_DIM)));
+            out.push(("head2.weight".into(), (self.last_hidden(), ACT_DIM)));
             out.push(("head2.bias".into(), (1, ACT_DIM)));
         }
         if let Some(lstm) = self.encoder() {
@@ -308,6 +264,9 @@ impl Network {
         if self.learns_inner_lr() {
             let scales: Vec<_> = out.iter().map(|(n, s)| (format!("inner_lr.{n}"), *s)).collect();
             out.extend(scales);
+        }
+        if self.method.has_memory() {
+            out.push(("memory.query.weight".into(), (self.last_hidden(), self.memory().key)));
         }
         let filters = self.vision().map_or(0, |v| v.filters);
         for (i, c) in self.convs().into_iter().enumerate() {
@@ -355,31 +314,43 @@ impl Network {
 
     /// The MLP body on `x` (rows × body inputs without the bias transformation).
     fn body<T: Float>(&self, p: &[Var<T>], x: &Var<T>, inner: bool) -> Var<T> {
-        let layers = self.body_layers().len();
-        let mut at = self.n_body();
+        self.output(p, &self.hidden(p, x), None, inner)
+    }
+
+    /// The body's last hidden layer on `x` (rows × body inputs without the bias transformation).
+    fn hidden<T: Float>(&self, p: &[Var<T>], x: &Var<T>) -> Var<T> {
         let mut h = if self.bias_transform() > 0 {
-            let bt = p[at].broadcast_to((x.shape().0, self.bias_transform()));
-            at += 1;
+            let bt = p[self.n_body()].broadcast_to((x.shape().0, self.bias_transform()));
             Var::concat(&[x.clone(), bt], Axis::Cols)
         } else {
             x.clone()
         };
-        for i in 0..layers {
-            let last = i + 1 == layers;
-            let (w, b) = if last && inner && self.method.is_mil() && self.config.two_head {
-                (&p[at], &p[at + 1])
-            } else {
-                (&p[2 * i], &p[2 * i + 1])
-            };
-            h = h.matmul(w).add(b);
-            if !last {
-                if self.config.layer_norm {
-                    h = h.layer_norm(T::c(1e-5));
-                }
-                h = h.relu();
+        for i in 0..self.body_layers().len() - 1 {
+            h = h.matmul(&p[2 * i]).add(&p[2 * i + 1]);
+            if self.config.layer_norm {
+                h = h.layer_norm(T::c(1e-5));
             }
+            h = h.relu();
         }
         h
+    }
+
+    /// The output layer on the last hidden layer `h` and, for a memory variant, the memory's
+    /// answer `read` (zeros if none); with `two_head` the inner loss's own head, which reads no
+    /// memory.
+    fn output<T: Float>(&self, p: &[Var<T>], h: &Var<T>, read: Option<&Var<T>>, inner: bool) -> Var<T> {
+        if inner && self.method.is_mil() && self.config.two_head {
+            let at = self.n_body() + usize::from(self.bias_transform() > 0);
+            return h.matmul(&p[at]).add(&p[at + 1]);
+        }
+        let i = self.body_layers().len() - 1;
+        let input = if self.method.has_memory() {
+            let zeros = || Var::constant(Tensor::zeros((h.shape().0, ACT_DIM)));
+            Var::concat(&[h.clone(), read.cloned().unwrap_or_else(zeros)], Axis::Cols)
+        } else {
+            h.clone()
+        };
+        input.matmul(&p[2 * i]).add(&p[2 * i + 1])
     }
 
     fn encoder_params<'a, T: Float>(&self, p: &'a [Var<T>]) -> &'a [Var<T>] {
@@ -439,10 +410,46 @@ impl Network {
             .collect()
     }
 
+    /// Unit keys of last hidden layers `h` (rows): a memory variant's keys and queries.
+    fn keys<T: Float>(&self, p: &[Var<T>], h: &Var<T>) -> Var<T> {
+        h.matmul(&p[self.memory_at()]).l2_normalize_rows(T::c(1e-12))
+    }
+
+    /// A memory variant's memory of (prepared) `demos` under (adapted) parameters `p`: each
+    /// step's key and the expert's action there.
+    fn recall<T: Float>(&self, p: &[Var<T>], demos: &[Demo<T>]) -> Recall<T> {
+        let rows = |f: fn(&Demo<T>) -> &Var<T>| {
+            Var::concat(&demos.iter().map(|d| f(d).clone()).collect::<Vec<_>>(), Axis::Rows)
+        };
+        let (obs, actions) = (rows(|d| &d.obs), rows(|d| &d.actions));
+        if self.method == Method::MilLrre {
+            let _constant = dynamics::no_grad();
+            let keys = self.keys(p, &self.hidden(p, &obs));
+            Recall::lrre(&self.memory(), keys.value(), actions.value())
+        } else {
+            Recall::attention(self.keys(p, &self.hidden(p, &obs)), actions)
+        }
+    }
+
+    /// Actions for observations `obs` (rows) reading `recall`; given the expert's `targets`, an
+    /// LRRE memory's lookup loss too.
+    fn recall_act<T: Float>(
+        &self,
+        p: &[Var<T>],
+        obs: &Var<T>,
+        recall: &Recall<T>,
+        targets: Option<&Var<T>>,
+    ) -> (Var<T>, Option<Var<T>>) {
+        let h = self.hidden(p, obs);
+        let (read, lookup) = recall.read(&self.memory(), &self.keys(p, &h), targets.map(Var::value));
+        (self.output(p, &h, Some(&read), false), lookup)
+    }
+
     /// What the policy reads from `demos` with parameters `p`.
     pub fn context<T: Float>(&self, p: &[Var<T>], demos: &[Demo<T>]) -> Context<T> {
         match self.method {
             Method::Mil | Method::MilNoBt => Context::None,
+            Method::MilLrre | Method::MilMatching => Context::Recall(self.recall(p, demos)),
             Method::Contextual => {
                 let finals: Vec<Var<T>> = demos
                     .iter()
@@ -501,24 +508,39 @@ impl Network {
                 let scores = q
                     .matmul_t(m, false, true)
                     .mul_scalar(T::c(1.0 / (self.config.context as f64).sqrt()));
-                let read = softmax_rows(&scores).matmul(m);
+                let read = scores.softmax_rows().matmul(m);
                 self.body(p, &Var::concat(&[obs.clone(), read], Axis::Cols), inner)
             }
+            Context::Recall(r) => self.recall_act(p, obs, r, None).0,
         }
     }
 
-    /// The behavioural-cloning loss on demonstrations: mean((m·â − m·a)²).
+    /// The behavioural-cloning loss on demonstrations: mean((m·â − m·a)²); with an LRRE memory
+    /// (outside the inner loss) plus `memory.loss_weight` times its lookup loss.
     pub fn loss<T: Float>(&self, p: &[Var<T>], context: &Context<T>, demos: &[Demo<T>], inner: bool) -> Var<T> {
         let m = self.config.loss_multiplier;
+        let mut lookups = Vec::new();
         let losses: Vec<Var<T>> = demos
             .iter()
-            .map(|d| self.act_with(p, &d.obs, context, inner).sub(&d.actions).square().mean())
+            .map(|d| {
+                let actions = match context {
+                    Context::Recall(r) if !inner => {
+                        let (actions, lookup) = self.recall_act(p, &d.obs, r, Some(&d.actions));
+                        lookups.extend(lookup);
+                        actions
+                    }
+                    _ => self.act_with(p, &d.obs, context, inner),
+                };
+                actions.sub(&d.actions).square().mean()
+            })
             .collect();
         let n = losses.len() as f64;
-        losses[1..]
+        let cloning = losses[1..]
             .iter()
             .fold(losses[0].clone(), |a, b| a.add(b))
-            .mul_scalar(T::c(m * m / n))
+            .mul_scalar(T::c(m * m / n));
+        let weight = T::c(self.memory().loss_weight / n);
+        lookups.iter().fold(cloning, |l, e| l.add(&e.mul_scalar(weight)))
     }
 
     /// The parameters the policy acts with after seeing (prepared) `demos`: for MIL, `inner_steps`
@@ -561,14 +583,4 @@ impl Network {
         let context = self.context(&phi, support);
         self.loss(&phi, &context, std::slice::from_ref(query), false)
     }
-}
-
-/// Softmax along each row (the row maximum, held constant, subtracted first for range).
-fn softmax_rows<T: Float>(x: &Var<T>) -> Var<T> {
-    let (rows, cols) = x.shape();
-    let max = Tensor::from_fn((rows, 1), |r, _| {
-        (0..cols).map(|c| x.value().get(r, c)).fold(T::neg_infinity(), T::max)
-    });
-    let e = x.sub(&Var::constant(max)).exp();
-    e.div(&e.sum_axis(Axis::Cols))
 }

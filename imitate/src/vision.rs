@@ -5,14 +5,57 @@
 use crate::demos::Dataset;
 use crate::domain::{self, Task};
 use crate::expert::Trajectory;
-use crate::policy::VisionConfig;
 use envs::reach::{Layout, OBS_DIM, TARGETS, TARGETS_AT};
 use envs::render::{ReachCamera, RenderError};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
 use std::f64::consts::PI;
+
+/// A vision policy's image and convolution stack (thesis B.2.1, reaching: 80 × 64 RGB, three
+/// 3 × 3 convolutions of 30 filters with stride 2), then spatial soft-argmax: two coordinates per
+/// filter, beside the joint angles and the fingertip, are what the MLP body reads. MIL's inner
+/// step adapts the body and the bias transformation, not the convolutions (the reference adapts
+/// them too; here that would run the inner gradient back through every frame's convolutions,
+/// the dominant cost): they are meta-learned, and a frame's features are computed once per task.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionConfig {
+    pub width: usize,
+    pub height: usize,
+    pub filters: usize,
+    pub layers: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    /// The last convolution's stride if not `stride`: 1 gives the soft-argmax a feature map twice
+    /// as fine (20 × 16 for the preset's image), which located targets better in pose pretraining.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_stride: Option<usize>,
+    /// Renderings of each training demonstration: the first as demonstrated, the others turned
+    /// and mirrored at random (training adds the arena's eight symmetries to each in image space).
+    pub renderings: usize,
+    /// Each turned rendering of a training task's demonstrations also in the colours of another
+    /// training task ([`crate::vision::recolored`]): the colours then no longer tell the task.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub recolor: bool,
+    /// Each turned rendering also with the two distractor targets moved to fresh positions
+    /// ([`Trajectory::with_distractors_moved`](crate::expert::Trajectory::with_distractors_moved)):
+    /// the scene's shape then no longer tells the task either (what `train.distractors` does for
+    /// the state input; a vision policy's state has no targets, so the copy is exact).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub distractors: bool,
+    /// Steps of pose pretraining before meta-training (0: none): the convolutions learn, with a
+    /// small head, where the target of a given colour is in a training frame ([`crate::pose`]).
+    #[serde(default)]
+    pub pretrain: usize,
+    /// Meta-training leaves the convolutions as they are (pretrained or not) and reads every
+    /// training frame's feature points from a table made once: a meta-step then costs what a
+    /// state policy's does.
+    #[serde(default)]
+    pub freeze: bool,
+}
 
 /// One rendering of a demonstration: the demonstration as drawn (its own, or turned and mirrored
 /// by [`Trajectory::transformed`], perhaps with its distractors moved), the task as drawn (its

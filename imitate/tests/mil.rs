@@ -70,6 +70,7 @@ fn tiny_with(method: Method, vision: Option<VisionConfig>) -> Network {
             lstm_hidden: 3,
             context: 2,
             vision,
+            memory: None,
         },
     )
 }

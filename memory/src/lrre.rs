@@ -9,7 +9,7 @@
 //! normalize(q + key) and its age 0; otherwise (q, value) replaces the slot with the largest
 //! age + U(−8, 8).
 
-use dynamics::{top_k_rows, Gather, Tensor, Var};
+use dynamics::{top_k_rows, Axis, Float, Gather, Tensor, Var};
 use rand::Rng;
 
 /// A slot's value: a class label, or a vector that is "right" within a tolerance.
@@ -78,10 +78,10 @@ pub struct Memory {
 
 /// What a batch of queries read: per query, its k slots (most similar first) and the nearest
 /// slot's value (the memory's answer); the loss, differentiable in the queries.
-pub struct Lookup {
+pub struct Lookup<T: Float = f64> {
     pub slots: Vec<Vec<usize>>,
     pub answers: Vec<Option<Value>>,
-    pub loss: Var<f64>,
+    pub loss: Var<T>,
 }
 
 impl Memory {
@@ -113,17 +113,23 @@ impl Memory {
         self.ages[slot]
     }
 
-    /// Reads the memory for `queries` (rows: unit vectors) that should answer `targets`.
-    pub fn lookup(&self, queries: &Var<f64>, targets: &[Value]) -> Lookup {
-        let (rows, d) = queries.shape();
+    /// The cosine of every query (rows: unit vectors) with every key (rows × slots).
+    fn similarities<T: Float>(&self, queries: &Var<T>) -> Var<T> {
+        let d = queries.shape().1;
         assert_eq!(
             d, self.settings.key_size,
             "memory: a query of {d} entries, keys of {}",
             self.settings.key_size
         );
+        let keys = Tensor::from_vec(self.keys.iter().map(|&k| T::c(k)).collect(), (self.settings.slots, d));
+        queries.matmul_t(&Var::constant(keys), false, true)
+    }
+
+    /// Reads the memory for `queries` (rows: unit vectors) that should answer `targets`.
+    pub fn lookup<T: Float>(&self, queries: &Var<T>, targets: &[Value]) -> Lookup<T> {
+        let rows = queries.shape().0;
         assert_eq!(targets.len(), rows, "memory: one target per query");
-        let keys = Tensor::from_vec(self.keys.clone(), (self.settings.slots, d));
-        let sims = queries.matmul_t(&Var::constant(keys), false, true);
+        let sims = self.similarities(queries);
         let slots = top_k_rows(sims.value(), self.settings.choose_k);
         let n = self.settings.slots;
         // Per query the columns of s_pos and s_neg in `sims` (ZERO: none of the k, s = 0).
@@ -142,11 +148,8 @@ impl Memory {
             }
         }
         let pair = sims.gather(&Gather::new(picks, (rows, n), (rows, 2)));
-        let (pos, neg) = (
-            pair.slice(dynamics::Axis::Cols, 0, 1),
-            pair.slice(dynamics::Axis::Cols, 1, 2),
-        );
-        let alpha = self.settings.margin;
+        let (pos, neg) = (pair.slice(Axis::Cols, 0, 1), pair.slice(Axis::Cols, 1, 2));
+        let alpha = T::c(self.settings.margin);
         let loss = neg.sub(&pos).add_scalar(alpha).relu().add_scalar(-alpha).mean();
         let answers = slots
             .iter()
@@ -155,10 +158,42 @@ impl Memory {
         Lookup { slots, answers, loss }
     }
 
+    /// What vector-valued slots answer `queries` (rows: unit vectors), differentiably in the
+    /// queries: the values of each query's k nearest slots weighted by the softmax of their
+    /// similarities times [`Settings::temperature`] (rows × `width`; an empty slot or a label
+    /// reads as zeros). The nearest slot's value alone, the reference's output, has no gradient.
+    pub fn read<T: Float>(&self, queries: &Var<T>, width: usize) -> Var<T> {
+        let (rows, n) = (queries.shape().0, self.settings.slots);
+        let sims = self.similarities(queries);
+        let slots = top_k_rows(sims.value(), self.settings.choose_k);
+        let k = slots.first().map_or(0, Vec::len);
+        let picks = slots
+            .iter()
+            .enumerate()
+            .flat_map(|(i, top)| top.iter().map(move |s| (i * n + s) as u32))
+            .collect();
+        let weights = sims
+            .gather(&Gather::new(picks, (rows, n), (rows, k)))
+            .mul_scalar(T::c(self.settings.temperature()))
+            .softmax_rows();
+        let entry = |s: usize, j: usize| match &self.values[s] {
+            Some(Value::Vector(v)) => T::c(v.get(j).copied().unwrap_or(0.0)),
+            _ => T::zero(),
+        };
+        let columns: Vec<Var<T>> = (0..width)
+            .map(|j| {
+                let v = Tensor::from_fn((rows, k), |i, c| entry(slots[i][c], j));
+                weights.mul(&Var::constant(v)).sum_axis(Axis::Cols)
+            })
+            .collect();
+        Var::concat(&columns, Axis::Cols)
+    }
+
     /// The update after a lookup, outside the gradient, one query after the other.
-    pub fn update(&mut self, queries: &Tensor<f64>, targets: &[Value], rng: &mut impl Rng) {
+    pub fn update<T: Float>(&mut self, queries: &Tensor<T>, targets: &[Value], rng: &mut impl Rng) {
         let d = self.settings.key_size;
-        for (q, target) in queries.data().chunks(d).zip(targets) {
+        let queries: Vec<f64> = queries.data().iter().map(|q| q.f64()).collect();
+        for (q, target) in queries.chunks(d).zip(targets) {
             self.ages.iter_mut().for_each(|a| *a += 1.0);
             let nearest = self.nearest(q);
             let right = self.values[nearest]

@@ -197,3 +197,33 @@ fn full_context_embeddings_see_the_whole_support_and_their_gradients_are_exact()
         }
     }
 }
+
+#[test]
+fn a_vector_read_weights_the_nearest_values_and_passes_a_gradient_to_the_query() {
+    let mut rng = StdRng::seed_from_u64(4);
+    let mut m = small(0.0);
+    let (e1, e2) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+    m.update(&row(&e1), &[Value::Vector(vec![1.0, -1.0])], &mut rng);
+    m.update(&row(&e2), &[Value::Vector(vec![-2.0, 0.5])], &mut rng);
+    // In f32, as a policy reads it: nearer e1, so more of e1's value; 2 of the 4 slots read.
+    let q = Var::param(Tensor::from_vec(
+        unit(&[1.0, 0.6, 0.0]).iter().map(|&x| x as f32).collect(),
+        (1, 3),
+    ));
+    let read = m.read(&q, 2);
+    let t = m.settings.temperature();
+    let w1 = 1.0 / (1.0 + (t * (q.value().data()[1] - q.value().data()[0]) as f64).exp());
+    let want = [w1 - 2.0 * (1.0 - w1), -w1 + 0.5 * (1.0 - w1)];
+    for (r, w) in read.value().data().iter().zip(want) {
+        assert!((f64::from(*r) - w).abs() < 1e-5, "{r} vs {w}");
+    }
+    let g = grad(&read.sum(), std::slice::from_ref(&q), false);
+    assert!(
+        g[0].value().data()[..2].iter().all(|x| x.abs() > 1e-3),
+        "{:?}",
+        g[0].value().data()
+    );
+    // An empty memory reads zeros.
+    let empty = small(0.0).read(&q, 2);
+    assert_eq!(empty.value().data(), &[0.0, 0.0]);
+}

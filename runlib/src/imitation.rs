@@ -73,7 +73,7 @@ pub fn demos(exp: &Experiment, bars: &dyn Bars) -> Result<()> {
     Ok(())
 }
 
-pub fn train(exp: &Experiment, method: Method, size: Option<usize>, bars: &dyn Bars) -> Result<()> {
+pub fn train(exp: &Experiment, method: Method, size: Option<usize>, seed: Option<u64>, bars: &dyn Bars) -> Result<()> {
     let report = reporter(bars);
     let (data, _) = exp.datasets(&report)?;
     let frames = exp.frames(&data, &report)?;
@@ -83,8 +83,9 @@ pub fn train(exp: &Experiment, method: Method, size: Option<usize>, bars: &dyn B
         "--size {size}: the dataset has {} tasks",
         data.tasks.len()
     );
-    exp.train(method, size, &data, frames.as_ref(), &report)?;
-    println!("{}", exp.checkpoint(method, size).display());
+    let seed = seed.unwrap_or(exp.config.train.seed);
+    exp.train(method, size, seed, &data, frames.as_ref(), &report)?;
+    println!("{}", exp.checkpoint(method, size, seed).display());
     Ok(())
 }
 

@@ -31,12 +31,15 @@ pub enum Imitate {
     Train {
         #[command(flatten)]
         args: ImitateArgs,
-        /// mil, mil-no-bt, contextual, lstm or lstm-attention.
+        /// mil, mil-no-bt, contextual, lstm, lstm-attention, mil-lrre or mil-matching.
         #[arg(long, default_value = "mil")]
         method: imitate::policy::Method,
         /// Meta-training tasks (default: all of the dataset's).
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         size: Option<u64>,
+        /// The training seed (default: the config's train.seed).
+        #[arg(long)]
+        seed: Option<u64>,
         #[arg(long)]
         quiet: bool,
     },
@@ -66,11 +69,13 @@ pub fn run(command: Imitate) -> Result<()> {
             args,
             method,
             size,
+            seed,
             quiet,
         } => imitation::train(
             &imitation::open(&args.preset, args.config.as_deref(), None, &args.out)?,
             method,
             size.map(|s| s as usize),
+            seed,
             &*bars(quiet),
         )?,
         Imitate::Eval {
