@@ -5,7 +5,7 @@
 //! what the demonstration did, which plain MIL's output layer cannot see.
 
 use dynamics::{grad, Tensor, Var};
-use imitate::policy::{Context, Demo, Method, Network, PolicyConfig};
+use imitate::policy::{Context, Demo, Method, Network, PolicyConfig, VisionConfig};
 use imitate::recall::{MemoryConfig, Recall};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -13,6 +13,26 @@ use rand::{Rng, SeedableRng};
 const ROWS: usize = 6;
 
 fn tiny(method: Method, memory: MemoryConfig) -> Network {
+    tiny_with(method, memory, None)
+}
+
+/// A tiny vision stack: 7 × 6 images, two 3 × 3 convolutions of 2 filters, stride 2.
+const TINY_VISION: VisionConfig = VisionConfig {
+    width: 7,
+    height: 6,
+    filters: 2,
+    layers: 2,
+    kernel: 3,
+    stride: 2,
+    last_stride: None,
+    renderings: 1,
+    recolor: false,
+    distractors: false,
+    pretrain: 0,
+    freeze: false,
+};
+
+fn tiny_with(method: Method, memory: MemoryConfig, vision: Option<VisionConfig>) -> Network {
     Network::new(
         method,
         &PolicyConfig {
@@ -24,6 +44,7 @@ fn tiny(method: Method, memory: MemoryConfig) -> Network {
             inner_clip: 1e6,
             loss_multiplier: 1.5,
             memory: Some(memory),
+            vision,
             ..PolicyConfig::default()
         },
     )
@@ -43,10 +64,15 @@ fn small_memory() -> MemoryConfig {
 fn demo(net: &Network, rng: &mut StdRng) -> Demo<f64> {
     let obs = Tensor::from_fn((ROWS, net.obs_dim()), |_, _| rng.random_range(-1.0..1.0));
     let act = Tensor::from_fn((ROWS, envs::reach::ACT_DIM), |_, _| rng.random_range(-1.0..1.0));
+    let images = net.vision().map(|v| {
+        Var::constant(Tensor::from_fn((ROWS, v.width * v.height * 3), |_, _| {
+            rng.random_range(0.0..1.0)
+        }))
+    });
     Demo {
         obs: Var::constant(obs),
         actions: Var::constant(act),
-        images: None,
+        images,
     }
 }
 
@@ -64,10 +90,17 @@ fn params(net: &Network, rng: &mut StdRng) -> dynamics::Params<f64> {
 #[test]
 fn the_matching_variants_meta_gradient_is_exact_through_its_attention() {
     let net = tiny(Method::MilMatching, small_memory());
-    let mut rng = StdRng::seed_from_u64(5);
-    let p = params(&net, &mut rng);
+    let p = params(&net, &mut StdRng::seed_from_u64(5));
     assert_eq!(p.names.last().map(String::as_str), Some("memory.query.weight"));
-    let (support, query) = ([demo(&net, &mut rng)], demo(&net, &mut rng));
+    check_meta_gradient(&net);
+    // From pixels too: the keys then come through the convolutions' feature points.
+    check_meta_gradient(&tiny_with(Method::MilMatching, small_memory(), Some(TINY_VISION)));
+}
+
+fn check_meta_gradient(net: &Network) {
+    let mut rng = StdRng::seed_from_u64(5);
+    let p = params(net, &mut rng);
+    let (support, query) = ([demo(net, &mut rng)], demo(net, &mut rng));
     let loss = |p: &[Var<f64>]| net.task_loss(p, &support, &query);
     let g = grad(&loss(&p.vars), &p.vars, false);
     let mut checked = 0;

@@ -129,13 +129,25 @@ pub fn markdown(rows: &[Row]) -> String {
     for (m, k) in keys {
         out += &format!("| {m} | {k} |");
         for s in &sizes {
-            match rows
+            let runs: Vec<f64> = rows
                 .iter()
-                .find(|r| r.method == m && r.shots == k && r.dataset_size == *s)
-            {
-                Some(r) => out += &format!(" {:.1}% |", 100.0 * r.success),
-                None => out += " — |",
-            }
+                .filter(|r| r.method == m && r.shots == k && r.dataset_size == *s)
+                .map(|r| 100.0 * r.success)
+                .collect();
+            out += &match runs[..] {
+                [] => " — |".to_string(),
+                [one] => format!(" {one:.1}% |"),
+                _ => {
+                    let (lo, hi) = runs
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+                    format!(
+                        " {:.1}% ({lo:.1}–{hi:.1} over {} seeds) |",
+                        stats::mean(&runs),
+                        runs.len()
+                    )
+                }
+            };
         }
         out += "\n";
     }
@@ -176,12 +188,15 @@ pub fn ran_on(rows: &[Row]) -> String {
     parts.join("; ")
 }
 
-const COLORS: [RGBColor; 5] = [
+/// One per method of [`Method::ALL`], in its order.
+const COLORS: [RGBColor; 7] = [
     RGBColor(40, 110, 190),
     RGBColor(120, 170, 230),
     RGBColor(200, 80, 60),
     RGBColor(40, 150, 90),
     RGBColor(150, 60, 160),
+    RGBColor(200, 140, 40),
+    RGBColor(90, 90, 90),
 ];
 
 /// `eval_imitation.{png,svg}`: success against dataset size per method, one panel per shot count,
@@ -247,10 +262,17 @@ fn draw<DB: DrawingBackend>(
             .draw()
             .map_err(err)?;
         for &(m, c) in &methods {
-            let mut pts: Vec<(f64, f64)> = rows
+            // Over several training seeds, their mean.
+            let mut pts: Vec<(f64, f64)> = sizes
                 .iter()
-                .filter(|r| r.method == m && r.shots == k)
-                .map(|r| (r.dataset_size as f64, 100.0 * r.success))
+                .filter_map(|&size| {
+                    let runs: Vec<f64> = rows
+                        .iter()
+                        .filter(|r| r.method == m && r.shots == k && r.dataset_size as f64 == size)
+                        .map(|r| 100.0 * r.success)
+                        .collect();
+                    (!runs.is_empty()).then(|| (size, stats::mean(&runs)))
+                })
                 .collect();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             chart

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod eval_charts;
 pub mod fewshot;
 pub mod imitation;
+pub mod imitation_page;
 pub mod meta_rl;
 pub mod plots;
 pub mod policy_run;

@@ -154,13 +154,19 @@ pub fn build() -> Result<Report> {
         ("README.md".into(), index(&registry, &headline(&registry, PAGES)?)),
         ("learned-control.md".into(), learned_control(&registry)?),
         ("ablations.md".into(), ablations()?),
-        ("imitation.md".into(), imitation()?),
+        (
+            "imitation.md".into(),
+            crate::imitation_page::page(Path::new(DATA), GENERATED)?,
+        ),
     ];
     pages.extend(crate::meta_rl::page::pages(Path::new(DATA), GENERATED)?);
     pages.push(("fewshot.md".into(), crate::fewshot::page(Path::new(DATA), GENERATED)?));
     pages.push(("speed.md".into(), speed()?));
+    let findings: String = crate::imitation_page::memory_finding(Path::new(DATA), "docs/results/imitation.md")?
+        .map(|f| format!("{f}\n\n"))
+        .unwrap_or_default();
     let readme_block = format!(
-        "{BEGIN}\n{}\n{}\nEvery page: [docs/results/](docs/results/README.md) (`limber report` rebuilds them from `docs/data/` and the committed runs).\n{END}",
+        "{BEGIN}\n{}\n{findings}{}\nEvery page: [docs/results/](docs/results/README.md) (`limber report` rebuilds them from `docs/data/` and the committed runs).\n{END}",
         headline(&registry, "")?,
         pages_table(&registry, "")
     );
@@ -200,7 +206,7 @@ fn pages_table(registry: &Registry, from: &str) -> String {
         })
         .collect();
     format!(
-        "| page | what |\n|---|---|\n| [learned control]({}) | {} |\n| [ablations]({}) | what was tried on the way to `standard`, one row per change |\n| [meta-imitation]({}) | one-shot reaching from state and from pixels, MIL and its baselines |\n| [meta-RL]({}) | MAML for RL against pretraining, random initialization and an oracle |\n| [few-shot]({}) | glyph classification: pixel nearest neighbour, matching networks, the LRRE memory, MAML |\n| [speed]({}) | the autodiff core and the planners against the JAX peers in `benches/peers/` |\n",
+        "| page | what |\n|---|---|\n| [learned control]({}) | {} |\n| [ablations]({}) | what was tried on the way to `standard`, one row per change |\n| [meta-imitation]({}) | one-shot reaching from state and from pixels, MIL, its baselines and its memory variants |\n| [meta-RL]({}) | MAML for RL against pretraining, random initialization and an oracle |\n| [few-shot]({}) | glyph classification: pixel nearest neighbour, matching networks, the LRRE memory, MAML |\n| [speed]({}) | the autodiff core and the planners against the JAX peers in `benches/peers/` |\n",
         at("learned-control.md"),
         evals.join("; "),
         at("ablations.md"),
@@ -311,176 +317,6 @@ fn ablations() -> Result<String> {
     Ok(md)
 }
 
-/// `docs/data/imitation.toml`.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Imitation {
-    quick: PathBuf,
-    quick_command: String,
-    run: Vec<ImitationRun>,
-}
-
-/// One experiment file's run: its numbers come from its folder's `rows/` once `limber imitate
-/// eval` has run there, and until then from the log of the harness run that measured it first.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ImitationRun {
-    setting: String,
-    method: String,
-    config: PathBuf,
-    out: PathBuf,
-    log: Option<PathBuf>,
-    harness: Option<String>,
-}
-
-/// The last "K-shot S/T" of a log, as (S, T).
-fn shots(log: &str, k: usize) -> Option<(usize, usize)> {
-    let key = format!("{k}-shot ");
-    log.lines().rev().find_map(|l| {
-        let rest = &l[l.find(&key)? + key.len()..];
-        let (s, t) = rest.split_whitespace().next()?.split_once('/')?;
-        Some((s.parse().ok()?, t.parse().ok()?))
-    })
-}
-
-/// A run's (successes, trials) one-shot and 5-shot, the file they were read from, where they ran.
-struct Measured {
-    shots: [(usize, usize); 2],
-    source: PathBuf,
-    ran: String,
-}
-
-impl ImitationRun {
-    fn results(&self, data: &Path) -> Result<Measured> {
-        let config = imitate::experiment::ImitateConfig::from_toml(
-            &std::fs::read_to_string(&self.config)
-                .with_context(|| format!("{}: cannot read {}", data.display(), self.config.display()))?,
-            &self.config.display().to_string(),
-        )?;
-        let (method, size) = match (&config.eval.methods[..], &config.eval.sizes[..]) {
-            ([m], [s]) => (*m, *s),
-            _ => bail!(
-                "{}: {}: one method and one size per experiment file on this page",
-                data.display(),
-                self.config.display()
-            ),
-        };
-        let row = |k: usize| -> Option<PathBuf> {
-            Some(self.out.join("rows").join(format!("{method}-{size}-{k}.json"))).filter(|p| p.exists())
-        };
-        if let (Some(one), Some(five)) = (row(1), row(5)) {
-            // The rows are the file's only if the folder ran the file's config.
-            let ran_config = std::fs::read_to_string(self.out.join("config.toml")).unwrap_or_default();
-            if ran_config != toml::to_string(&config)? {
-                bail!(
-                    "{}: {} ran another config than {} (run it again into a new folder)",
-                    data.display(),
-                    self.out.display(),
-                    self.config.display()
-                );
-            }
-            let read = |p: &Path| -> Result<imitate::experiment::Row> {
-                serde_json::from_str(&std::fs::read_to_string(p)?)
-                    .with_context(|| format!("{}: {}", data.display(), p.display()))
-            };
-            let rows = [read(&one)?, read(&five)?];
-            let count = |r: &imitate::experiment::Row| ((r.success * r.trials as f64).round() as usize, r.trials);
-            let ran = match crate::imitation::ran_on(&rows) {
-                r if r.is_empty() => "not recorded".to_string(),
-                r => r,
-            };
-            return Ok(Measured {
-                shots: [count(&rows[0]), count(&rows[1])],
-                source: self.out.join("eval.md"),
-                ran,
-            });
-        }
-        let log = self.log.as_ref().ok_or_else(|| {
-            anyhow!(
-                "{}: {} has no rows yet and the run names no log (run its `limber imitate eval`)",
-                data.display(),
-                self.out.display()
-            )
-        })?;
-        let text = std::fs::read_to_string(log)
-            .with_context(|| format!("{}: cannot read the log {}", data.display(), log.display()))?;
-        let get = |k| {
-            shots(&text, k).ok_or_else(|| anyhow!("{}: {}: no \"{k}-shot S/T\" line", data.display(), log.display()))
-        };
-        Ok(Measured {
-            shots: [get(1)?, get(5)?],
-            source: log.clone(),
-            ran: "not recorded".into(),
-        })
-    }
-}
-
-fn imitation() -> Result<String> {
-    let path = Path::new(DATA).join("imitation.toml");
-    let data: Imitation = read_toml(&path)?;
-    let mut md = format!(
-        "# Meta-imitation\n\n{GENERATED} The data: [`{}`](../data/imitation.toml). The guide: [meta-imitation](../guides/imitation.md); the vision notebook: [imitation-vision](../notes/imitation-vision.md).\n\n## Longer runs\n\nSuccess on the held-out test tasks (150 tasks × 10 trials). Each row is an experiment file that `limber imitate eval --config FILE --out FOLDER` runs (training cached and resumed in the folder); the numbers are read from the folder's rows when it has run, else from the log of the `imitate/examples/validate.rs` run that measured the same settings first (the source column says which).\n\n| setting | method | one-shot | 5-shot | experiment | source | ran on |\n|---|---|---|---|---|---|---|\n",
-        path.display()
-    );
-    for r in &data.run {
-        let Measured {
-            shots: [one, five],
-            source,
-            ran,
-        } = r.results(&path)?;
-        let cell = |(s, t): (usize, usize)| format!("{:.1}% ({s} of {t})", 100.0 * s as f64 / t as f64);
-        let (kind, name) = match r.log.as_ref() == Some(&source) {
-            true => (
-                "harness log",
-                source.file_name().unwrap_or_default().to_string_lossy().into_owned(),
-            ),
-            false => ("its run", r.out.display().to_string()),
-        };
-        md += &format!(
-            "| {} | {} | {} | {} | [{}](../../{}) | {kind}: [{name}](../../{}) | {ran} |\n",
-            r.setting,
-            r.method,
-            cell(one),
-            cell(five),
-            r.config.file_name().unwrap_or_default().to_string_lossy(),
-            r.config.display(),
-            source.display()
-        );
-    }
-    md += "\nThe commands:\n\n```sh\n";
-    for r in &data.run {
-        md += &format!(
-            "limber imitate eval --config {} --out {}\n",
-            r.config.display(),
-            r.out.display()
-        );
-    }
-    md += "```\n";
-    let harness: Vec<&String> = data.run.iter().filter_map(|r| r.harness.as_ref()).collect();
-    if !harness.is_empty() {
-        md += "\nThe harness runs whose logs stand in until then (its environment variables are the experiment files' settings):\n\n```sh\n";
-        for h in harness {
-            md += &format!("{h}\n");
-        }
-        md += "```\n";
-    }
-    #[derive(Deserialize)]
-    struct Rows {
-        rows: Vec<imitate::experiment::Row>,
-    }
-    let rows: Rows = serde_json::from_str(
-        &std::fs::read_to_string(&data.quick)
-            .with_context(|| format!("{}: cannot read {}", path.display(), data.quick.display()))?,
-    )
-    .with_context(|| format!("{}: {}", path.display(), data.quick.display()))?;
-    md += &format!(
-        "\n## The `quick` preset\n\nEvery method × dataset size × shots at the `quick` preset, from the committed output of\n\n```sh\n{}\n```\n\n{}",
-        data.quick_command,
-        crate::imitation::markdown(&rows.rows)
-    );
-    Ok(md)
-}
-
 /// `docs/data/speed.toml`.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -538,14 +374,6 @@ pub fn splice(text: &str, block: &str, name: &str) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn shots_reads_the_last_line_of_each_kind() {
-        let log = "mil 25 tasks: 1-shot 1/4\nmil 25 tasks: 1-shot 3/4 (misses: 1)\n12:00 mil: 5-shot 2/4\n";
-        assert_eq!(shots(log, 1), Some((3, 4)));
-        assert_eq!(shots(log, 5), Some((2, 4)));
-        assert_eq!(shots(log, 10), None);
-    }
 
     #[test]
     fn splice_replaces_only_the_block() {

@@ -1,0 +1,452 @@
+//! docs/results/imitation.md: the longer runs (from their folders' rows, or the harness logs
+//! that measured them first), the `quick` preset's table, and memory-augmented MIL against MIL
+//! over training seeds ([`MemoryStudy`]).
+
+use anyhow::{anyhow, bail, Context, Result};
+use imitate::experiment::Row;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// `docs/data/imitation.toml`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Imitation {
+    quick: PathBuf,
+    quick_command: String,
+    run: Vec<ImitationRun>,
+    memory: Option<MemoryStudy>,
+}
+
+/// One experiment file's run: its numbers come from its folder's `rows/` once `limber imitate
+/// eval` has run there, and until then from the log of the harness run that measured it first.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImitationRun {
+    setting: String,
+    method: String,
+    config: PathBuf,
+    out: PathBuf,
+    log: Option<PathBuf>,
+    harness: Option<String>,
+}
+
+/// The last "K-shot S/T" of a log, as (S, T).
+fn shots(log: &str, k: usize) -> Option<(usize, usize)> {
+    let key = format!("{k}-shot ");
+    log.lines().rev().find_map(|l| {
+        let rest = &l[l.find(&key)? + key.len()..];
+        let (s, t) = rest.split_whitespace().next()?.split_once('/')?;
+        Some((s.parse().ok()?, t.parse().ok()?))
+    })
+}
+
+/// A run's (successes, trials) one-shot and 5-shot, the file they were read from, where they ran.
+struct Measured {
+    shots: [(usize, usize); 2],
+    source: PathBuf,
+    ran: String,
+}
+
+impl ImitationRun {
+    fn results(&self, data: &Path) -> Result<Measured> {
+        let config = imitate::experiment::ImitateConfig::from_toml(
+            &std::fs::read_to_string(&self.config)
+                .with_context(|| format!("{}: cannot read {}", data.display(), self.config.display()))?,
+            &self.config.display().to_string(),
+        )?;
+        let (method, size) = match (&config.eval.methods[..], &config.eval.sizes[..]) {
+            ([m], [s]) => (*m, *s),
+            _ => bail!(
+                "{}: {}: one method and one size per experiment file on this page",
+                data.display(),
+                self.config.display()
+            ),
+        };
+        let row = |k: usize| -> Option<PathBuf> {
+            Some(self.out.join("rows").join(format!("{method}-{size}-{k}.json"))).filter(|p| p.exists())
+        };
+        if let (Some(one), Some(five)) = (row(1), row(5)) {
+            // The rows are the file's only if the folder ran the file's config.
+            let ran_config = std::fs::read_to_string(self.out.join("config.toml")).unwrap_or_default();
+            if ran_config != toml::to_string(&config)? {
+                bail!(
+                    "{}: {} ran another config than {} (run it again into a new folder)",
+                    data.display(),
+                    self.out.display(),
+                    self.config.display()
+                );
+            }
+            let read = |p: &Path| -> Result<imitate::experiment::Row> {
+                serde_json::from_str(&std::fs::read_to_string(p)?)
+                    .with_context(|| format!("{}: {}", data.display(), p.display()))
+            };
+            let rows = [read(&one)?, read(&five)?];
+            let count = |r: &imitate::experiment::Row| ((r.success * r.trials as f64).round() as usize, r.trials);
+            let ran = match crate::imitation::ran_on(&rows) {
+                r if r.is_empty() => "not recorded".to_string(),
+                r => r,
+            };
+            return Ok(Measured {
+                shots: [count(&rows[0]), count(&rows[1])],
+                source: self.out.join("eval.md"),
+                ran,
+            });
+        }
+        let log = self.log.as_ref().ok_or_else(|| {
+            anyhow!(
+                "{}: {} has no rows yet and the run names no log (run its `limber imitate eval`)",
+                data.display(),
+                self.out.display()
+            )
+        })?;
+        let text = std::fs::read_to_string(log)
+            .with_context(|| format!("{}: cannot read the log {}", data.display(), log.display()))?;
+        let get = |k| {
+            shots(&text, k).ok_or_else(|| anyhow!("{}: {}: no \"{k}-shot S/T\" line", data.display(), log.display()))
+        };
+        Ok(Measured {
+            shots: [get(1)?, get(5)?],
+            source: log.clone(),
+            ran: "not recorded".into(),
+        })
+    }
+}
+
+/// The page, from `data`/imitation.toml; `generated` is the report's do-not-edit line.
+pub fn page(data: &Path, generated: &str) -> Result<String> {
+    let path = data.join("imitation.toml");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let data: Imitation = toml::from_str(&text).map_err(|e| anyhow!("{}: {}", path.display(), e.message()))?;
+    let mut md = format!(
+        "# Meta-imitation\n\n{generated} The data: [`{}`](../data/imitation.toml). The guide: [meta-imitation](../guides/imitation.md); the vision notebook: [imitation-vision](../notes/imitation-vision.md).\n\n## Longer runs\n\nSuccess on the held-out test tasks (150 tasks × 10 trials). Each row is an experiment file that `limber imitate eval --config FILE --out FOLDER` runs (training cached and resumed in the folder); the numbers are read from the folder's rows when it has run, else from the log of the `imitate/examples/validate.rs` run that measured the same settings first (the source column says which).\n\n| setting | method | one-shot | 5-shot | experiment | source | ran on |\n|---|---|---|---|---|---|---|\n",
+        path.display()
+    );
+    for r in &data.run {
+        let Measured {
+            shots: [one, five],
+            source,
+            ran,
+        } = r.results(&path)?;
+        let cell = |(s, t): (usize, usize)| format!("{:.1}% ({s} of {t})", 100.0 * s as f64 / t as f64);
+        let (kind, name) = match r.log.as_ref() == Some(&source) {
+            true => (
+                "harness log",
+                source.file_name().unwrap_or_default().to_string_lossy().into_owned(),
+            ),
+            false => ("its run", r.out.display().to_string()),
+        };
+        md += &format!(
+            "| {} | {} | {} | {} | [{}](../../{}) | {kind}: [{name}](../../{}) | {ran} |\n",
+            r.setting,
+            r.method,
+            cell(one),
+            cell(five),
+            r.config.file_name().unwrap_or_default().to_string_lossy(),
+            r.config.display(),
+            source.display()
+        );
+    }
+    md += "\nThe commands:\n\n```sh\n";
+    for r in &data.run {
+        md += &format!(
+            "limber imitate eval --config {} --out {}\n",
+            r.config.display(),
+            r.out.display()
+        );
+    }
+    md += "```\n";
+    let harness: Vec<&String> = data.run.iter().filter_map(|r| r.harness.as_ref()).collect();
+    if !harness.is_empty() {
+        md += "\nThe harness runs whose logs stand in until then (its environment variables are the experiment files' settings):\n\n```sh\n";
+        for h in harness {
+            md += &format!("{h}\n");
+        }
+        md += "```\n";
+    }
+    #[derive(Deserialize)]
+    struct Rows {
+        rows: Vec<imitate::experiment::Row>,
+    }
+    let rows: Rows = serde_json::from_str(
+        &std::fs::read_to_string(&data.quick)
+            .with_context(|| format!("{}: cannot read {}", path.display(), data.quick.display()))?,
+    )
+    .with_context(|| format!("{}: {}", path.display(), data.quick.display()))?;
+    md += &format!(
+        "\n## The `quick` preset\n\nEvery method × dataset size × shots at the `quick` preset, from the committed output of\n\n```sh\n{}\n```\n\n{}",
+        data.quick_command,
+        crate::imitation::markdown(&rows.rows)
+    );
+    if let Some(study) = &data.memory {
+        md += &study.section(&path)?;
+    }
+    Ok(md)
+}
+
+/// `[memory]` of docs/data/imitation.toml: MIL's memory variants against MIL over training
+/// seeds, from the rows of one `limber imitate eval` folder whose config has `eval.train_seeds`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MemoryStudy {
+    setting: String,
+    config: PathBuf,
+    out: PathBuf,
+}
+
+/// One method at one shot count over the training seeds that have run: the success with its
+/// interval over seeds and test tasks, each seed's, and the difference from MIL paired by seed
+/// and test task (in points; absent for MIL itself).
+#[derive(Debug)]
+pub struct Line {
+    pub method: String,
+    pub shots: usize,
+    pub seeds: Vec<(u64, f64)>,
+    pub success: stats::Interval,
+    pub difference: Option<stats::Interval>,
+}
+
+impl Line {
+    /// Whether the paired difference's interval lies above zero, below it, or holds it.
+    pub fn verdict(&self) -> &'static str {
+        match self.difference {
+            Some(d) if d.low > 0.0 => "helps",
+            Some(d) if d.high < 0.0 => "hurts",
+            Some(_) => "no difference shown",
+            None => "",
+        }
+    }
+}
+
+/// A row's success per test task (a fraction).
+fn per_task(row: &Row) -> Option<Vec<f64>> {
+    let per = row.trials.checked_div(row.task_hits.len())?;
+    Some(row.task_hits.iter().map(|&h| h as f64 / per as f64).collect())
+}
+
+/// The lines of `methods` × `shots` from `rows` (of several training seeds), the first method the
+/// one the others are compared with; a method and shot count without rows has no line.
+pub fn summary(rows: &[Row], methods: &[String], shots: &[usize]) -> Vec<Line> {
+    let runs = |m: &str, k: usize| -> Vec<(u64, Vec<f64>)> {
+        let mut v: Vec<(u64, Vec<f64>)> = rows
+            .iter()
+            .filter(|r| r.method == m && r.shots == k)
+            .filter_map(|r| Some((r.train_seed?, per_task(r)?)))
+            .collect();
+        v.sort_by_key(|(s, _)| *s);
+        v
+    };
+    let mut out = vec![];
+    for &k in shots {
+        let base = runs(&methods[0], k);
+        for m in methods {
+            let mine = runs(m, k);
+            if mine.is_empty() {
+                continue;
+            }
+            let boot = stats::Bootstrap::default().named(&format!("{m}-{k}"));
+            let tasks: Vec<Vec<f64>> = mine.iter().map(|(_, t)| t.clone()).collect();
+            let paired: Vec<Vec<f64>> = mine
+                .iter()
+                .filter_map(|(s, t)| {
+                    let (_, b) = base.iter().find(|(bs, _)| bs == s)?;
+                    (b.len() == t.len()).then(|| t.iter().zip(b).map(|(x, y)| 100.0 * (x - y)).collect())
+                })
+                .collect();
+            out.push(Line {
+                method: m.clone(),
+                shots: k,
+                seeds: mine.iter().map(|(s, t)| (*s, stats::mean(t))).collect(),
+                success: stats::hierarchical_mean(&tasks, boot).normalized(0.0, 0.01),
+                difference: (*m != methods[0] && !paired.is_empty())
+                    .then(|| stats::hierarchical_mean(&paired, boot.named("paired"))),
+            });
+        }
+    }
+    out
+}
+
+fn points(i: &stats::Interval) -> String {
+    format!("{:+.1} [{:+.1}, {:+.1}]", i.estimate, i.low, i.high)
+}
+
+impl MemoryStudy {
+    /// The config, and the folder's rows (none before it has run; an error if it ran another).
+    fn rows(&self, data: &Path) -> Result<(imitate::experiment::ImitateConfig, Vec<Row>)> {
+        let config = imitate::experiment::ImitateConfig::from_toml(
+            &std::fs::read_to_string(&self.config)
+                .with_context(|| format!("{}: cannot read {}", data.display(), self.config.display()))?,
+            &self.config.display().to_string(),
+        )?;
+        let Ok(ran) = std::fs::read_to_string(self.out.join("config.toml")) else {
+            return Ok((config, vec![]));
+        };
+        if ran != toml::to_string(&config)? {
+            bail!(
+                "{}: {} did not run {} (run its `limber imitate eval` into that folder)",
+                data.display(),
+                self.out.display(),
+                self.config.display()
+            );
+        }
+        let mut rows = vec![];
+        let dir = self.out.join("rows");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .into_iter()
+            .flatten()
+            .filter_map(|e| Some(e.ok()?.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        files.sort();
+        for f in files {
+            let row: Row = serde_json::from_str(&std::fs::read_to_string(&f)?)
+                .with_context(|| format!("{}: {}", data.display(), f.display()))?;
+            rows.push(row);
+        }
+        Ok((config, rows))
+    }
+
+    fn lines(&self, data: &Path) -> Result<(imitate::experiment::ImitateConfig, Vec<Row>, Vec<Line>)> {
+        let (config, rows) = self.rows(data)?;
+        let methods: Vec<String> = config.eval.methods.iter().map(|m| m.to_string()).collect();
+        let lines = summary(&rows, &methods, &config.eval.shots);
+        Ok((config, rows, lines))
+    }
+
+    fn section(&self, data: &Path) -> Result<String> {
+        let (config, rows, lines) = self.lines(data)?;
+        let seeds = config.eval.train_seeds;
+        let mut md = format!(
+            "\n## Memory-augmented MIL over training seeds\n\nMIL against its memory variants ([`imitate/src/recall.rs`](../../imitate/src/recall.rs)): `mil-lrre` reads an LRRE memory written from the demonstration's steps, `mil-matching` attends over them as matching networks do; both put the answer (an action) beside MIL's last hidden layer, and adapt as MIL does. Setting: {}; {seeds} training seeds each, every one scored on the same held-out tasks ({} tasks × {} trials). Success is the mean over seeds with a 95% bootstrap interval over seeds and then tasks; the difference from MIL is paired by seed and task, in points.\n\n```sh\nlimber imitate eval --config {} --out {}\n```\n\n| method | shots | success | difference from MIL | verdict | each seed |\n|---|---|---|---|---|---|\n",
+            self.setting,
+            config.data.test_tasks,
+            config.eval.trials,
+            self.config.display(),
+            self.out.display()
+        );
+        if lines.is_empty() {
+            md += "| (not run yet) | | | | | |\n";
+        }
+        for l in &lines {
+            let each: Vec<String> = l.seeds.iter().map(|(s, v)| format!("{s}: {:.1}%", 100.0 * v)).collect();
+            let of = match l.seeds.len() {
+                n if n < seeds => format!(" ({n} of {seeds} seeds)"),
+                _ => String::new(),
+            };
+            md += &format!(
+                "| {} | {} | {:.1}% [{:.1}, {:.1}]{of} | {} | {} | {} |\n",
+                l.method,
+                l.shots,
+                l.success.estimate,
+                l.success.low,
+                l.success.high,
+                l.difference.as_ref().map_or("—".into(), points),
+                l.verdict(),
+                each.join(", ")
+            );
+        }
+        let ran = crate::imitation::ran_on(&rows);
+        if !ran.is_empty() {
+            md += &format!("\nRan on: {ran}.\n");
+        }
+        Ok(md)
+    }
+}
+
+/// The README's sentence on whether memory helps MIL, from `data`/imitation.toml's `[memory]`
+/// (none without one, or before every method has run).
+pub fn memory_finding(data: &Path, page: &str) -> Result<Option<String>> {
+    let path = data.join("imitation.toml");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let data: Imitation = toml::from_str(&text).map_err(|e| anyhow!("{}: {}", path.display(), e.message()))?;
+    let Some(study) = data.memory else { return Ok(None) };
+    let (config, _, lines) = study.lines(&path)?;
+    let full = lines.len() == config.eval.methods.len() * config.eval.shots.len()
+        && lines.iter().all(|l| l.seeds.len() == config.eval.train_seeds);
+    if !full {
+        return Ok(None);
+    }
+    let parts: Vec<String> = lines
+        .iter()
+        .filter_map(|l| {
+            let d = l.difference.as_ref()?;
+            Some(format!(
+                "`{}` {}-shot {} points ({})",
+                l.method,
+                l.shots,
+                points(d),
+                l.verdict()
+            ))
+        })
+        .collect();
+    let mil: Vec<String> = lines
+        .iter()
+        .filter(|l| l.difference.is_none())
+        .map(|l| format!("{:.1}% {}-shot", l.success.estimate, l.shots))
+        .collect();
+    Ok(Some(format!(
+        "**Does memory help MIL?** On reaching from state ({}; {} training seeds), against MIL's {}: {}. Intervals: 95% over seeds and tasks, paired; [the table]({page}#memory-augmented-mil-over-training-seeds).",
+        study.setting,
+        config.eval.train_seeds,
+        mil.join(" and "),
+        parts.join("; ")
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shots_reads_the_last_line_of_each_kind() {
+        let log = "mil 25 tasks: 1-shot 1/4\nmil 25 tasks: 1-shot 3/4 (misses: 1)\n12:00 mil: 5-shot 2/4\n";
+        assert_eq!(shots(log, 1), Some((3, 4)));
+        assert_eq!(shots(log, 5), Some((2, 4)));
+        assert_eq!(shots(log, 10), None);
+    }
+
+    fn row(method: &str, seed: u64, hits: Vec<usize>) -> Row {
+        Row {
+            method: method.into(),
+            shots: 1,
+            dataset_size: 100,
+            success: hits.iter().sum::<usize>() as f64 / (10 * hits.len()) as f64,
+            trials: 10 * hits.len(),
+            train_seed: Some(seed),
+            task_hits: hits,
+            ran_on: None,
+        }
+    }
+
+    #[test]
+    fn the_memory_summary_pairs_seeds_and_tasks_and_says_which_way() {
+        let methods = ["mil".to_string(), "better".into(), "same".into()];
+        let mut rows = vec![];
+        for seed in 0..3u64 {
+            let base: Vec<usize> = (0..20).map(|t| 1 + (t + seed as usize) % 8).collect();
+            rows.push(row("mil", seed, base.clone()));
+            // Two more successes of ten on every task, whatever the seed: +20 points.
+            rows.push(row("better", seed, base.iter().map(|h| h + 2).collect()));
+            // One more on half the tasks and one fewer on the other half: no difference.
+            let same = base
+                .iter()
+                .enumerate()
+                .map(|(t, h)| if t % 2 == 0 { h + 1 } else { h - 1 });
+            rows.push(row("same", seed, same.collect()));
+        }
+        let lines = summary(&rows, &methods, &[1, 5]);
+        assert_eq!(lines.len(), 3, "no 5-shot rows, no 5-shot lines");
+        let [mil, better, same] = &lines[..] else { panic!() };
+        assert!(mil.difference.is_none() && mil.verdict().is_empty());
+        assert_eq!(mil.seeds.len(), 3);
+        let d = better.difference.unwrap();
+        assert!((d.estimate - 20.0).abs() < 1e-9 && d.low > 19.9, "{d:?}");
+        assert_eq!(better.verdict(), "helps");
+        assert!((better.success.estimate - mil.success.estimate - 20.0).abs() < 1e-9);
+        assert_eq!(same.verdict(), "no difference shown", "{:?}", same.difference);
+        // A seed only one method ran is not paired.
+        rows.push(row("better", 7, vec![9; 20]));
+        let lines = summary(&rows, &methods, &[1]);
+        assert_eq!(lines[1].seeds.len(), 4);
+        assert!((lines[1].difference.unwrap().estimate - 20.0).abs() < 1e-9);
+    }
+}
