@@ -4,7 +4,9 @@
      `objects` marker below is (each a body on two slide joints and a hinge about z, so it moves in the
      table's plane: with gravity off, as in Gym's pusher, the slide joints' damping is the
      sliding friction). Timestep 0.01, 5 per control step (dt 0.05, T = 100 is 5 s); 7 motors,
-     ctrlrange +-1 with gear 2: Gym's torques of +-2 for actions in [-1, 1]. Camera `top` looks down on the table for the vision input. -->
+     ctrlrange +-1 with gear 2: Gym's torques of +-2 for actions in [-1, 1]; the joints' damping is Gym's
+     pusher's (1 at the shoulder, 0.1 elsewhere), not arm_7dof.xml's (10 and 1, too slow to reach the
+     table within T). Camera `top` looks down on the table for the vision input. -->
 <mujoco model="push">
   <compiler angle="radian" inertiafromgeom="true"/>
   <option gravity="0 0 0" integrator="Euler" iterations="20" timestep="0.01"/>
@@ -24,10 +26,10 @@
       <geom name="e1" pos="-0.06 0.05 0.2" rgba="0.6 0.6 0.6 1" size="0.05" type="sphere"/>
       <geom name="e2" pos=" 0.06 0.05 0.2" rgba="0.6 0.6 0.6 1" size="0.05" type="sphere"/>
       <geom name="sp" fromto="0 0 -0.4 0 0 0.2" size="0.1" type="capsule"/>
-      <joint axis="0 0 1" damping="10" name="r_shoulder_pan_joint" pos="0 0 0" range="-2.2854 1.714602" type="hinge"/>
+      <joint axis="0 0 1" damping="1" name="r_shoulder_pan_joint" pos="0 0 0" range="-2.2854 1.714602" type="hinge"/>
       <body name="r_shoulder_lift_link" pos="0.1 0 0">
         <geom name="sl" fromto="0 -0.1 0 0 0.1 0" size="0.1" type="capsule"/>
-        <joint axis="0 1 0" damping="10" name="r_shoulder_lift_joint" pos="0 0 0" range="-0.5236 1.3963" type="hinge"/>
+        <joint axis="0 1 0" damping="1" name="r_shoulder_lift_joint" pos="0 0 0" range="-0.5236 1.3963" type="hinge"/>
         <body name="r_upper_arm_roll_link" pos="0 0 0">
           <geom name="uar" fromto="-0.1 0 0 0.1 0 0" size="0.02" type="capsule"/>
           <joint axis="1 0 0" damping="0.1" name="r_upper_arm_roll_joint" pos="0 0 0" range="-1.5 1.7" type="hinge"/>
@@ -35,7 +37,7 @@
             <geom name="ua" fromto="0 0 0 0.4 0 0" size="0.06" type="capsule"/>
             <body name="r_elbow_flex_link" pos="0.4 0 0">
               <geom name="ef" fromto="0 -0.02 0 0.0 0.02 0" size="0.06" type="capsule"/>
-              <joint axis="0 1 0" damping="1" name="r_elbow_flex_joint" pos="0 0 0" range="-2.3213 0" type="hinge"/>
+              <joint axis="0 1 0" damping="0.1" name="r_elbow_flex_joint" pos="0 0 0" range="-2.3213 0" type="hinge"/>
               <body name="r_forearm_roll_link" pos="0 0 0">
                 <geom name="fr" fromto="-0.1 0 0 0.1 0 0" size="0.02" type="capsule"/>
                 <joint axis="1 0 0" damping="0.1" name="r_forearm_roll_joint" pos="0 0 0" range="-1.5 1.5" type="hinge"/>

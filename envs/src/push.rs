@@ -235,6 +235,17 @@ impl Push {
         self.sim.site_xpos(self.tip)
     }
 
+    /// Where the end effector would be with the arm's joint angles at `angles`, the scene left
+    /// as it was (forward kinematics for a scripted expert's inverse kinematics).
+    pub fn tip_at(&mut self, angles: &[f64; ACT_DIM]) -> [f64; 3] {
+        let saved = self.sim.save();
+        self.sim.qpos_mut()[..ACT_DIM].copy_from_slice(angles);
+        self.sim.refresh();
+        let tip = self.tip();
+        self.sim.restore(&saved);
+        tip
+    }
+
     /// The scene's whole integration state (MuJoCo's: time, positions, speeds, warm start): everything
     /// its future depends on, for planning experts.
     pub fn state(&self) -> Vec<f64> {

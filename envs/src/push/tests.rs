@@ -95,20 +95,42 @@ fn success_counts_steps_on_the_goal_not_necessarily_consecutive() {
 
 #[test]
 fn the_arm_reaches_down_to_the_table_and_sweeps_an_object_away() {
-    // The arm's base is at (0, −0.6); lowered, the hand is about 0.78 m out along the pan angle.
-    let on_the_sweep = [0.78 * 0.4f64.cos(), -0.6 + 0.78 * 0.4f64.sin(), 0.0];
-    let mut p = Push::new(&[object(0, 0.5, 0.5), object(1, 0.5, 0.5)]).unwrap();
+    // The shoulder lift first (a few steps bring the hand down to the table), then the pan
+    // sweeps the hand round the base at (0, −0.6).
+    let drive = |t: usize| {
+        [
+            if t < 30 { 0.0 } else { 1.0 },
+            if t < 6 { 1.0 } else { 0.0 },
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ]
+    };
+    let objects = [object(0, 0.5, 0.5), object(1, 0.5, 0.5)];
+    let far = Layout {
+        poses: [[-0.5, 0.3, 0.0], [0.0, 0.3, 0.0]],
+    };
+    let mut p = Push::new(&objects).unwrap();
+    p.reset(&far);
+    for t in 0..30 {
+        p.step(drive(t)).unwrap();
+    }
+    let lowered = p.tip();
+    assert!(lowered[2] < -0.25, "the hand stays {} m high", lowered[2]);
+    // An object on the hand's circle, 0.3 rad round: the sweep meets it.
+    let (radius, angle) = (
+        lowered[0].hypot(lowered[1] + 0.6),
+        (lowered[1] + 0.6).atan2(lowered[0]) + 0.3,
+    );
+    let on_the_sweep = [radius * angle.cos(), -0.6 + radius * angle.sin(), 0.0];
     p.reset(&Layout {
         poses: [on_the_sweep, [0.0, 0.3, 0.0]],
     });
-    let mut lowest = f64::INFINITY;
     for t in 0..T {
-        // Shoulder lift first (down to the table), then the pan sweeps the hand round.
-        let pan = if t < 30 { 0.0 } else { 1.0 };
-        p.step([pan, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
-        lowest = lowest.min(p.tip()[2]);
+        p.step(drive(t)).unwrap();
     }
-    assert!(lowest < -0.25, "the hand stays {lowest} m high");
     let moved = (p.pose(0)[0] - on_the_sweep[0]).hypot(p.pose(0)[1] - on_the_sweep[1]);
     assert!(moved > 0.05, "the object moved {moved} m");
     assert_eq!(&p.pose(1)[..2], &[0.0, 0.3], "the object off the sweep stays");
@@ -132,4 +154,23 @@ fn a_saved_state_replays_the_same_future() {
     let first = future(&mut p);
     p.set_state(&saved);
     assert_eq!(future(&mut p), first);
+}
+
+#[test]
+fn tip_at_is_the_tip_those_angles_give_and_leaves_the_scene_as_it_was() {
+    let mut p = Push::new(&[object(0, 0.5, 0.5), object(1, 0.5, 0.5)]).unwrap();
+    p.reset(&Layout::sample(&mut StdRng::seed_from_u64(4)));
+    for _ in 0..5 {
+        p.step([0.5, 0.8, 0.1, -0.6, 0.0, -0.3, 0.0]).unwrap();
+    }
+    let (before, tip) = (p.state(), p.tip());
+    let here: [f64; ACT_DIM] = std::array::from_fn(|i| p.observation()[i]);
+    assert_eq!(p.tip_at(&here), tip);
+    // The elbow bent further draws the hand in toward the shoulder, and nothing else changed.
+    let mut bent = here;
+    bent[3] -= 0.5;
+    let moved = p.tip_at(&bent);
+    let reach = |t: [f64; 3]| t[0].hypot(t[1] + 0.6);
+    assert!(reach(moved) < reach(tip) - 0.01, "{moved:?} vs {tip:?}");
+    assert_eq!((p.state(), p.tip()), (before, tip));
 }
