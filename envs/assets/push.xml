@@ -52,6 +52,7 @@
                       <geom name="finger_l" fromto="0 -0.1 0. 0.1 -0.1 0" size="0.02" type="capsule" contype="1" conaffinity="1"/>
                       <geom name="finger_r" fromto="0 +0.1 0. 0.1 +0.1 0." size="0.02" type="capsule" contype="1" conaffinity="1"/>
                       <site name="tip" pos="0.1 0 0" size="0.01"/>
+                      <site name="wrist" pos="0 0 0" size="0.01"/>
                     </body>
                   </body>
                 </body>

@@ -165,6 +165,7 @@ pub fn pushed(centres: &[[f64; 2]]) -> bool {
 pub struct Push {
     sim: Sim,
     tip: usize,
+    wrist: usize,
     /// Per object, the qpos address of its x slide (y and yaw follow).
     objects: [usize; OBJECTS],
     steps: usize,
@@ -192,7 +193,7 @@ impl Push {
             .collect();
         let xml = XML.replace("<!-- objects -->", &bodies);
         let sim = Sim::new(mujoco::load_xml(&xml, "push.xml")?, "push.xml");
-        let tip = sim.id(Obj::Site, "tip")?;
+        let (tip, wrist) = (sim.id(Obj::Site, "tip")?, sim.id(Obj::Site, "wrist")?);
         let joint = |i: usize| -> Result<usize, MujocoError> {
             let j = sim.id(Obj::Joint, &format!("object{i}_x"))?;
             Ok(sim.joint_span(j).0)
@@ -200,6 +201,7 @@ impl Push {
         Ok(Self {
             objects: [joint(0)?, joint(1)?],
             tip,
+            wrist,
             sim,
             steps: 0,
         })
@@ -235,15 +237,16 @@ impl Push {
         self.sim.site_xpos(self.tip)
     }
 
-    /// Where the end effector would be with the arm's joint angles at `angles`, the scene left
-    /// as it was (forward kinematics for a scripted expert's inverse kinematics).
-    pub fn tip_at(&mut self, angles: &[f64; ACT_DIM]) -> [f64; 3] {
+    /// Where the end effector and the wrist (the palm's centre, 0.1 m behind it along the
+    /// fingers) would be with the arm's joint angles at `angles`, the scene left as it was
+    /// (forward kinematics for a scripted expert's inverse kinematics).
+    pub fn hand_at(&mut self, angles: &[f64; ACT_DIM]) -> [[f64; 3]; 2] {
         let saved = self.sim.save();
         self.sim.qpos_mut()[..ACT_DIM].copy_from_slice(angles);
         self.sim.refresh();
-        let tip = self.tip();
+        let hand = [self.tip(), self.sim.site_xpos(self.wrist)];
         self.sim.restore(&saved);
-        tip
+        hand
     }
 
     /// The scene's whole integration state (MuJoCo's: time, positions, speeds, warm start): everything

@@ -157,7 +157,7 @@ fn a_saved_state_replays_the_same_future() {
 }
 
 #[test]
-fn tip_at_is_the_tip_those_angles_give_and_leaves_the_scene_as_it_was() {
+fn hand_at_is_the_hand_those_angles_give_and_leaves_the_scene_as_it_was() {
     let mut p = Push::new(&[object(0, 0.5, 0.5), object(1, 0.5, 0.5)]).unwrap();
     p.reset(&Layout::sample(&mut StdRng::seed_from_u64(4)));
     for _ in 0..5 {
@@ -165,11 +165,14 @@ fn tip_at_is_the_tip_those_angles_give_and_leaves_the_scene_as_it_was() {
     }
     let (before, tip) = (p.state(), p.tip());
     let here: [f64; ACT_DIM] = std::array::from_fn(|i| p.observation()[i]);
-    assert_eq!(p.tip_at(&here), tip);
+    let [at, wrist] = p.hand_at(&here);
+    assert_eq!(at, tip);
+    let gap = (0..3).map(|i| (at[i] - wrist[i]).powi(2)).sum::<f64>().sqrt();
+    assert!((gap - 0.1).abs() < 1e-9, "the wrist is {gap} m from the tip");
     // The elbow bent further draws the hand in toward the shoulder, and nothing else changed.
     let mut bent = here;
     bent[3] -= 0.5;
-    let moved = p.tip_at(&bent);
+    let [moved, _] = p.hand_at(&bent);
     let reach = |t: [f64; 3]| t[0].hypot(t[1] + 0.6);
     assert!(reach(moved) < reach(tip) - 0.01, "{moved:?} vs {tip:?}");
     assert_eq!((p.state(), p.tip()), (before, tip));
