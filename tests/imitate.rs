@@ -103,6 +103,68 @@ fn eval_prints_one_json_line_and_writes_table_and_chart() {
 }
 
 #[test]
+fn memory_variants_train_over_seeds_and_every_row_keeps_its_seed_and_task_hits() {
+    let dir = temp("seeds");
+    let config = tiny_config(&dir);
+    let text: Vec<String> = std::fs::read_to_string(&config)
+        .unwrap()
+        .lines()
+        .map(|l| match l {
+            l if l.starts_with("methods =") => r#"methods = ["mil", "mil-lrre", "mil-matching"]"#.into(),
+            l if l.starts_with("sizes =") => "sizes = [4]\ntrain_seeds = 2".into(),
+            l => l.to_string(),
+        })
+        .collect();
+    std::fs::write(&config, text.join("\n")).unwrap();
+    let out = dir.join("exp");
+    let args = [
+        "imitate",
+        "eval",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    let (ok, stdout, stderr) = limber(&args);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    // random + 2 seeds × 3 methods × 2 shot counts.
+    assert_eq!(rows.len(), 1 + 2 * 3 * 2, "{stdout}");
+    for r in rows.iter().filter(|r| r["method"] != "random") {
+        let hits: Vec<u64> = r["task_hits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|h| h.as_u64().unwrap())
+            .collect();
+        assert_eq!(hits.len(), 3, "one count per test task: {r}");
+        let success = hits.iter().sum::<u64>() as f64 / 6.0;
+        assert!((r["success"].as_f64().unwrap() - success).abs() < 1e-12, "{r}");
+        assert!(r["train_seed"].as_u64().is_some(), "{r}");
+    }
+    for m in ["mil", "mil-lrre", "mil-matching"] {
+        let seeds: Vec<u64> = rows
+            .iter()
+            .filter(|r| r["method"] == m && r["shots"] == 1)
+            .map(|r| r["train_seed"].as_u64().unwrap())
+            .collect();
+        assert_eq!(seeds, [0, 1], "{m}");
+        // The first seed's files keep their old names; the second's differ from them.
+        let (first, second) = (
+            std::fs::read(out.join(format!("models/{m}-4.safetensors"))).unwrap(),
+            std::fs::read(out.join(format!("models/{m}-4-seed1.safetensors"))).unwrap(),
+        );
+        assert_ne!(first, second, "{m}: two seeds, one model");
+        assert!(out.join(format!("rows/{m}-4-1-seed1.json")).exists());
+    }
+    let (ok, again, _) = limber(&args);
+    assert!(ok && again == stdout, "a second run reads every row back");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn vision_eval_renders_trains_and_scores_every_method() {
     let dir = temp("vision");
     // A vision meta-step costs about a second here: three of them show every method trains.

@@ -290,20 +290,18 @@ impl Experiment {
         (0..self.config.eval.train_seeds as u64).map(move |i| first + i)
     }
 
-    /// What a cached file of (method, size, seed) is called: `{method}-{size}`, and
-    /// `-seed{seed}` after it for every seed but the first (whose files predate the others).
-    fn stem(&self, method: Method, size: usize, seed: u64) -> String {
-        if seed == self.config.train.seed {
-            format!("{method}-{size}")
-        } else {
-            format!("{method}-{size}-seed{seed}")
+    /// What the cached files of a training seed end with: nothing for the first (whose files
+    /// predate the others), `-seed{seed}` for the others.
+    fn seed_suffix(&self, seed: u64) -> String {
+        match seed == self.config.train.seed {
+            true => String::new(),
+            false => format!("-seed{seed}"),
         }
     }
 
     pub fn checkpoint(&self, method: Method, size: usize, seed: u64) -> PathBuf {
-        self.dir
-            .join("models")
-            .join(format!("{}.safetensors", self.stem(method, size, seed)))
+        let name = format!("{method}-{size}{}.safetensors", self.seed_suffix(seed));
+        self.dir.join("models").join(name)
     }
 
     /// `method` meta-trained with `seed` on the first `size` tasks (cached; resumed if killed).
@@ -440,36 +438,35 @@ impl Experiment {
         let trials = test.tasks.len() * c.eval.trials;
         let mut policy: Option<Policy> = None;
         for &shots in &c.eval.shots {
-            let name = match self.stem(method, size, seed).split_once("-seed") {
-                Some((head, seed)) => format!("{head}-{shots}-seed{seed}"),
-                None => format!("{method}-{size}-{shots}"),
-            };
-            cached(name, &mut || {
-                if frames.is_none() {
-                    *frames = Some((self.frames(train_data, progress)?, self.frames(test, progress)?));
-                }
-                let (train_frames, test_frames) = frames.as_ref().expect("rendered");
-                if policy.is_none() {
-                    policy = Some(self.train(method, size, seed, train_data, train_frames.as_ref(), progress)?);
-                }
-                let p = policy.as_ref().expect("trained");
-                let e = &c.eval;
-                let ends = crate::eval::outcomes(p, test, test_frames.as_ref(), shots, e.views, e.trials, e.seed)?;
-                let task_hits: Vec<usize> = ends
-                    .chunks(e.trials)
-                    .map(|task| task.iter().filter(|o| o.reached).count())
-                    .collect();
-                Ok(Row {
-                    method: method.name().into(),
-                    shots,
-                    dataset_size: size * c.data.demos_per_task,
-                    success: task_hits.iter().sum::<usize>() as f64 / trials as f64,
-                    trials,
-                    train_seed: Some(seed),
-                    task_hits,
-                    ran_on: self.ran_on.clone(),
-                })
-            })?;
+            cached(
+                format!("{method}-{size}-{shots}{}", self.seed_suffix(seed)),
+                &mut || {
+                    if frames.is_none() {
+                        *frames = Some((self.frames(train_data, progress)?, self.frames(test, progress)?));
+                    }
+                    let (train_frames, test_frames) = frames.as_ref().expect("rendered");
+                    if policy.is_none() {
+                        policy = Some(self.train(method, size, seed, train_data, train_frames.as_ref(), progress)?);
+                    }
+                    let p = policy.as_ref().expect("trained");
+                    let e = &c.eval;
+                    let ends = crate::eval::outcomes(p, test, test_frames.as_ref(), shots, e.views, e.trials, e.seed)?;
+                    let task_hits: Vec<usize> = ends
+                        .chunks(e.trials)
+                        .map(|task| task.iter().filter(|o| o.reached).count())
+                        .collect();
+                    Ok(Row {
+                        method: method.name().into(),
+                        shots,
+                        dataset_size: size * c.data.demos_per_task,
+                        success: task_hits.iter().sum::<usize>() as f64 / trials as f64,
+                        trials,
+                        train_seed: Some(seed),
+                        task_hits,
+                        ran_on: self.ran_on.clone(),
+                    })
+                },
+            )?;
         }
         Ok(())
     }
