@@ -265,8 +265,10 @@ pub fn summary(rows: &[Row], methods: &[String], shots: &[usize]) -> Vec<Line> {
     out
 }
 
+/// An interval in points, signed (rounded first, so that no "-0.0" is printed).
 fn points(i: &stats::Interval) -> String {
-    format!("{:+.1} [{:+.1}, {:+.1}]", i.estimate, i.low, i.high)
+    let r = |x: f64| (x * 10.0).round() / 10.0 + 0.0;
+    format!("{:+.1} [{:+.1}, {:+.1}]", r(i.estimate), r(i.low), r(i.high))
 }
 
 impl MemoryStudy {
@@ -365,17 +367,56 @@ pub fn memory_finding(data: &Path, page: &str) -> Result<Option<String>> {
     if !full {
         return Ok(None);
     }
-    let parts: Vec<String> = lines
+    Ok(Some(finding(&lines, &study.setting, config.eval.train_seeds, page)))
+}
+
+/// The sentence: a plain answer first (yes where an interval lies above zero, no where every
+/// one lies below, else not shown), then each variant's paired differences and its seeds' range.
+fn finding(lines: &[Line], setting: &str, seeds: usize, page: &str) -> String {
+    let with = |v: &str| -> Vec<String> {
+        lines
+            .iter()
+            .filter(|l| l.verdict() == v)
+            .map(|l| format!("`{}` {}-shot", l.method, l.shots))
+            .collect()
+    };
+    let compared = lines.iter().filter(|l| l.difference.is_some()).count();
+    let (helps, hurts) = (with("helps"), with("hurts"));
+    let answer = if !helps.is_empty() {
+        format!("Yes for {}", helps.join(", "))
+    } else if hurts.len() == compared {
+        "No: every variant is below MIL".to_string()
+    } else {
+        "Not shown: no variant's difference from MIL has its interval above zero".to_string()
+    };
+    let mut variants: Vec<&str> = vec![];
+    for l in lines.iter().filter(|l| l.difference.is_some()) {
+        if !variants.contains(&l.method.as_str()) {
+            variants.push(&l.method);
+        }
+    }
+    let each: Vec<String> = variants
         .iter()
-        .filter_map(|l| {
-            let d = l.difference.as_ref()?;
-            Some(format!(
-                "`{}` {}-shot {} points ({})",
-                l.method,
-                l.shots,
-                points(d),
-                l.verdict()
-            ))
+        .map(|m| {
+            let mine: Vec<&Line> = lines.iter().filter(|l| l.method == *m).collect();
+            let diffs: Vec<String> = mine
+                .iter()
+                .map(|l| {
+                    format!(
+                        "{} points {}-shot",
+                        points(l.difference.as_ref().expect("compared")),
+                        l.shots
+                    )
+                })
+                .collect();
+            let values: Vec<f64> = mine
+                .iter()
+                .flat_map(|l| l.seeds.iter().map(|(_, v)| 100.0 * v))
+                .collect();
+            let (lo, hi) = values
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+            format!("`{m}` {} (its seeds from {lo:.1}% to {hi:.1}%)", diffs.join(", "))
         })
         .collect();
     let mil: Vec<String> = lines
@@ -383,13 +424,11 @@ pub fn memory_finding(data: &Path, page: &str) -> Result<Option<String>> {
         .filter(|l| l.difference.is_none())
         .map(|l| format!("{:.1}% {}-shot", l.success.estimate, l.shots))
         .collect();
-    Ok(Some(format!(
-        "**Does memory help MIL?** On reaching from state ({}; {} training seeds), against MIL's {}: {}. Intervals: 95% over seeds and tasks, paired; [the table]({page}#memory-augmented-mil-over-training-seeds).",
-        study.setting,
-        config.eval.train_seeds,
+    format!(
+        "**Does memory help MIL?** {answer}, on reaching ({setting}; {seeds} training seeds each). Against MIL's {}: {}. Intervals: 95% over seeds and test tasks, paired by both; [the table]({page}#memory-augmented-mil-over-training-seeds).",
         mil.join(" and "),
-        parts.join("; ")
-    )))
+        each.join("; ")
+    )
 }
 
 #[cfg(test)]
@@ -443,6 +482,11 @@ mod tests {
         assert_eq!(better.verdict(), "helps");
         assert!((better.success.estimate - mil.success.estimate - 20.0).abs() < 1e-9);
         assert_eq!(same.verdict(), "no difference shown", "{:?}", same.difference);
+        let sentence = finding(&lines, "a setting", 3, "page.md");
+        assert!(sentence.contains("Yes for `better` 1-shot,"), "{sentence}");
+        assert!(sentence.contains("`same` +0.0"), "{sentence}");
+        let without: Vec<Line> = summary(&rows, &["mil".to_string(), "same".into()], &[1]);
+        assert!(finding(&without, "s", 3, "p").contains("Not shown:"));
         // A seed only one method ran is not paired.
         rows.push(row("better", 7, vec![9; 20]));
         let lines = summary(&rows, &methods, &[1]);
