@@ -8,29 +8,16 @@ use dynamics::{grad, Tensor, Var};
 use imitate::policy::{Context, Demo, Method, Network, PolicyConfig, VisionConfig};
 use imitate::recall::{MemoryConfig, Recall};
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
+
+mod common;
+use common::TINY_VISION;
 
 const ROWS: usize = 6;
 
 fn tiny(method: Method, memory: MemoryConfig) -> Network {
     tiny_with(method, memory, None)
 }
-
-/// A tiny vision stack: 7 × 6 images, two 3 × 3 convolutions of 2 filters, stride 2.
-const TINY_VISION: VisionConfig = VisionConfig {
-    width: 7,
-    height: 6,
-    filters: 2,
-    layers: 2,
-    kernel: 3,
-    stride: 2,
-    last_stride: None,
-    renderings: 1,
-    recolor: false,
-    distractors: false,
-    pretrain: 0,
-    freeze: false,
-};
 
 fn tiny_with(method: Method, memory: MemoryConfig, vision: Option<VisionConfig>) -> Network {
     Network::new(
@@ -62,18 +49,7 @@ fn small_memory() -> MemoryConfig {
 }
 
 fn demo(net: &Network, rng: &mut StdRng) -> Demo<f64> {
-    let obs = Tensor::from_fn((ROWS, net.obs_dim()), |_, _| rng.random_range(-1.0..1.0));
-    let act = Tensor::from_fn((ROWS, envs::reach::ACT_DIM), |_, _| rng.random_range(-1.0..1.0));
-    let images = net.vision().map(|v| {
-        Var::constant(Tensor::from_fn((ROWS, v.width * v.height * 3), |_, _| {
-            rng.random_range(0.0..1.0)
-        }))
-    });
-    Demo {
-        obs: Var::constant(obs),
-        actions: Var::constant(act),
-        images,
-    }
+    common::random_demo(net, ROWS, rng)
 }
 
 /// Parameters with nonzero biases and bias transformation.

@@ -12,23 +12,10 @@ use imitate::train::{train, Step, TrainConfig};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-const ROWS: usize = 4;
+mod common;
+use common::TINY_VISION;
 
-/// A tiny vision stack: 7 × 6 images, two 3 × 3 convolutions of 2 filters, stride 2.
-const TINY_VISION: VisionConfig = VisionConfig {
-    width: 7,
-    height: 6,
-    filters: 2,
-    layers: 2,
-    kernel: 3,
-    stride: 2,
-    last_stride: None,
-    renderings: 1,
-    recolor: false,
-    distractors: false,
-    pretrain: 0,
-    freeze: false,
-};
+const ROWS: usize = 4;
 
 fn demo(rng: &mut StdRng) -> Demo<f64> {
     demo_for(&tiny(Method::Mil), rng)
@@ -36,18 +23,7 @@ fn demo(rng: &mut StdRng) -> Demo<f64> {
 
 /// Random observations (and, for a vision network, images) of the sizes `net` reads.
 fn demo_for(net: &Network, rng: &mut StdRng) -> Demo<f64> {
-    let obs = Tensor::from_fn((ROWS, net.obs_dim()), |_, _| rng.random_range(-1.0..1.0));
-    let act = Tensor::from_fn((ROWS, envs::reach::ACT_DIM), |_, _| rng.random_range(-1.0..1.0));
-    let images = net.vision().map(|v| {
-        Var::constant(Tensor::from_fn((ROWS, v.width * v.height * 3), |_, _| {
-            rng.random_range(0.0..1.0)
-        }))
-    });
-    Demo {
-        obs: Var::constant(obs),
-        actions: Var::constant(act),
-        images,
-    }
+    common::random_demo(net, ROWS, rng)
 }
 
 fn tiny(method: Method) -> Network {

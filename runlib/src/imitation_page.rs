@@ -40,6 +40,33 @@ fn shots(log: &str, k: usize) -> Option<(usize, usize)> {
     })
 }
 
+/// The experiment file `file` (named by `data`).
+fn read_config(file: &Path, data: &Path) -> Result<imitate::experiment::ImitateConfig> {
+    let text =
+        std::fs::read_to_string(file).with_context(|| format!("{}: cannot read {}", data.display(), file.display()))?;
+    Ok(imitate::experiment::ImitateConfig::from_toml(
+        &text,
+        &file.display().to_string(),
+    )?)
+}
+
+/// Whether the folder `out` holds a run of `config` (from `file`): false while it holds none, an
+/// error naming both when it holds another's.
+fn holds_run(config: &imitate::experiment::ImitateConfig, file: &Path, out: &Path, data: &Path) -> Result<bool> {
+    let Ok(ran) = std::fs::read_to_string(out.join("config.toml")) else {
+        return Ok(false);
+    };
+    if ran != toml::to_string(config)? {
+        bail!(
+            "{}: {} ran another config than {} (run it again into a new folder)",
+            data.display(),
+            out.display(),
+            file.display()
+        );
+    }
+    Ok(true)
+}
+
 /// A run's (successes, trials) one-shot and 5-shot, the file they were read from, where they ran.
 struct Measured {
     shots: [(usize, usize); 2],
@@ -49,11 +76,7 @@ struct Measured {
 
 impl ImitationRun {
     fn results(&self, data: &Path) -> Result<Measured> {
-        let config = imitate::experiment::ImitateConfig::from_toml(
-            &std::fs::read_to_string(&self.config)
-                .with_context(|| format!("{}: cannot read {}", data.display(), self.config.display()))?,
-            &self.config.display().to_string(),
-        )?;
+        let config = read_config(&self.config, data)?;
         let (method, size) = match (&config.eval.methods[..], &config.eval.sizes[..]) {
             ([m], [s]) => (*m, *s),
             _ => bail!(
@@ -65,17 +88,8 @@ impl ImitationRun {
         let row = |k: usize| -> Option<PathBuf> {
             Some(self.out.join("rows").join(format!("{method}-{size}-{k}.json"))).filter(|p| p.exists())
         };
-        if let (Some(one), Some(five)) = (row(1), row(5)) {
-            // The rows are the file's only if the folder ran the file's config.
-            let ran_config = std::fs::read_to_string(self.out.join("config.toml")).unwrap_or_default();
-            if ran_config != toml::to_string(&config)? {
-                bail!(
-                    "{}: {} ran another config than {} (run it again into a new folder)",
-                    data.display(),
-                    self.out.display(),
-                    self.config.display()
-                );
-            }
+        // The rows are the file's only if the folder ran the file's config.
+        if let (Some(one), Some(five), true) = (row(1), row(5), holds_run(&config, &self.config, &self.out, data)?) {
             let read = |p: &Path| -> Result<imitate::experiment::Row> {
                 serde_json::from_str(&std::fs::read_to_string(p)?)
                     .with_context(|| format!("{}: {}", data.display(), p.display()))
@@ -274,21 +288,9 @@ fn points(i: &stats::Interval) -> String {
 impl MemoryStudy {
     /// The config, and the folder's rows (none before it has run; an error if it ran another).
     fn rows(&self, data: &Path) -> Result<(imitate::experiment::ImitateConfig, Vec<Row>)> {
-        let config = imitate::experiment::ImitateConfig::from_toml(
-            &std::fs::read_to_string(&self.config)
-                .with_context(|| format!("{}: cannot read {}", data.display(), self.config.display()))?,
-            &self.config.display().to_string(),
-        )?;
-        let Ok(ran) = std::fs::read_to_string(self.out.join("config.toml")) else {
+        let config = read_config(&self.config, data)?;
+        if !holds_run(&config, &self.config, &self.out, data)? {
             return Ok((config, vec![]));
-        };
-        if ran != toml::to_string(&config)? {
-            bail!(
-                "{}: {} did not run {} (run its `limber imitate eval` into that folder)",
-                data.display(),
-                self.out.display(),
-                self.config.display()
-            );
         }
         let mut rows = vec![];
         let dir = self.out.join("rows");
