@@ -41,6 +41,23 @@ fn tiny_config_of(preset: &str, dir: &std::path::Path, iterations: &str) -> std:
     path
 }
 
+/// `limber imitate eval --config CONFIG --out OUT --json`, which must succeed: its line and rows.
+fn eval_rows(config: &std::path::Path, out: &std::path::Path) -> (String, Vec<serde_json::Value>) {
+    let args = [
+        "imitate",
+        "eval",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    let (ok, stdout, stderr) = limber(&args);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    (stdout, v["rows"].as_array().unwrap().clone())
+}
+
 #[test]
 fn eval_prints_one_json_line_and_writes_table_and_chart() {
     let dir = temp("eval");
@@ -117,19 +134,7 @@ fn memory_variants_train_over_seeds_and_every_row_keeps_its_seed_and_task_hits()
         .collect();
     std::fs::write(&config, text.join("\n")).unwrap();
     let out = dir.join("exp");
-    let args = [
-        "imitate",
-        "eval",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-    ];
-    let (ok, stdout, stderr) = limber(&args);
-    assert!(ok, "{stderr}");
-    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    let rows = v["rows"].as_array().unwrap();
+    let (stdout, rows) = eval_rows(&config, &out);
     // random + 2 seeds × 3 methods × 2 shot counts.
     assert_eq!(rows.len(), 1 + 2 * 3 * 2, "{stdout}");
     for r in rows.iter().filter(|r| r["method"] != "random") {
@@ -159,8 +164,7 @@ fn memory_variants_train_over_seeds_and_every_row_keeps_its_seed_and_task_hits()
         assert_ne!(first, second, "{m}: two seeds, one model");
         assert!(out.join(format!("rows/{m}-4-1-seed1.json")).exists());
     }
-    let (ok, again, _) = limber(&args);
-    assert!(ok && again == stdout, "a second run reads every row back");
+    assert_eq!(eval_rows(&config, &out).0, stdout, "a second run reads every row back");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -170,18 +174,7 @@ fn vision_eval_renders_trains_and_scores_every_method() {
     // A vision meta-step costs about a second here: three of them show every method trains.
     let config = tiny_config_of(include_str!("../imitate/presets/vision.toml"), &dir, "3");
     let out = dir.join("exp");
-    let (ok, stdout, stderr) = limber(&[
-        "imitate",
-        "eval",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(ok, "{stderr}");
-    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    let rows = v["rows"].as_array().unwrap();
+    let (stdout, rows) = eval_rows(&config, &out);
     // random + 2 sizes × 4 methods (no attention for images) × 2 shot counts.
     assert_eq!(rows.len(), 1 + 2 * 4 * 2, "{stdout}");
     assert!(rows.iter().all(|r| r["method"] != "lstm-attention"));
